@@ -1,0 +1,2 @@
+//! `waymark-backends`: the world outside.
+#![deny(missing_docs)]

@@ -1,0 +1,79 @@
+//! Destinations: the named places a wearer can ask for.
+
+use nalgebra::Point2;
+use serde::{Deserialize, Serialize};
+
+/// What kind of place a destination is. "Nearest restroom" asks by category.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Category {
+    /// A numbered or named room.
+    Room,
+    /// A restroom (toilet).
+    Restroom,
+    /// A water fountain.
+    WaterFountain,
+    /// A building exit.
+    Exit,
+    /// An elevator.
+    Elevator,
+    /// A staircase.
+    Stairs,
+    /// A fire extinguisher.
+    FireExtinguisher,
+    /// An office, desk or counter.
+    Office,
+    /// Anything else.
+    Other,
+}
+
+impl Category {
+    /// Every category, in a stable order.
+    pub const ALL: [Category; 9] = [
+        Category::Room,
+        Category::Restroom,
+        Category::WaterFountain,
+        Category::Exit,
+        Category::Elevator,
+        Category::Stairs,
+        Category::FireExtinguisher,
+        Category::Office,
+        Category::Other,
+    ];
+}
+
+/// A named place in the map.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Destination {
+    /// Stable identifier, unique in a bundle (e.g. `room-104`).
+    pub id: String,
+    /// Display name, e.g. `Room 104`.
+    pub name: String,
+    /// Other names people use, e.g. `toilet`, `bathroom`.
+    #[serde(default)]
+    pub aliases: Vec<String>,
+    /// What kind of place it is.
+    pub category: Category,
+    /// Where the place itself is (a door, a fountain on the wall), world metres.
+    pub position: Point2<f64>,
+    /// Where the wearer should stand to have arrived (a free cell in front of the place).
+    /// `None`: the nearest free point to `position` is used.
+    #[serde(default)]
+    pub approach: Option<Point2<f64>>,
+    /// How to pronounce the name when it differs from the spelling.
+    #[serde(default)]
+    pub pronunciation: Option<String>,
+    /// A short description spoken on arrival for first-time users.
+    #[serde(default)]
+    pub description: Option<String>,
+    /// The cuboid id of the nearest marker, filled by marker association.
+    #[serde(default)]
+    pub nearest_marker: Option<u32>,
+}
+
+impl Destination {
+    /// The point a route to this destination should end at.
+    pub fn goal(&self) -> Point2<f64> {
+        self.approach.unwrap_or(self.position)
+    }
+}
