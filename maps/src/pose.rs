@@ -110,6 +110,27 @@ pub fn world_from_base(
         * base_from_turret.inverse()
 }
 
+/// A timestamped pose of the base (the wearer or the robot) in the world, as a localizer
+/// publishes it. The dialog never guides on an estimate older than its staleness limit.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PoseEstimate {
+    /// `world_from_base` on the floor.
+    pub world_from_base: Pose2,
+    /// When the pose was measured (the camera frame's time), seconds on the run's clock.
+    pub stamp_s: f64,
+    /// Quality in `[0, 1]`: 1 is a fresh detection of a near marker.
+    pub quality: f32,
+    /// The cuboid the pose was measured from, if any.
+    pub marker_id: Option<u32>,
+}
+
+impl PoseEstimate {
+    /// Age of the estimate at time `now_s`, seconds.
+    pub fn age_s(&self, now_s: f64) -> f64 {
+        now_s - self.stamp_s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
