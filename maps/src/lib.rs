@@ -11,10 +11,12 @@
 #![deny(missing_docs)]
 
 pub mod angle;
+pub mod bundle;
 pub mod destination;
 pub mod graph;
 pub mod grid;
 pub mod guidance;
 pub mod markers;
 pub mod pose;
+pub mod ros;
 pub mod route;

@@ -1,0 +1,12 @@
+//! The simulated world, once: the ground-truth building, the marker cuboids, and a
+//! walker that moves as commanded. Every sim backend (localizer, and later laser,
+//! turret and rendered camera) reads the same [`SimWorld`] and [`SharedBody`], so they
+//! agree with each other.
+
+pub mod building;
+pub mod walker;
+pub mod world;
+
+pub use building::{SimBuilding, demo_building, start_pose};
+pub use walker::{Walker, WalkerCommand, WalkerConfig};
+pub use world::{Body, SharedBody, SimContext, SimWorld};
