@@ -1,2 +1,78 @@
-//! The `waymark` command line.
-fn main() {}
+//! The `waymark` command line: the simulated demo walk, and map preparation.
+//!
+//! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
+//! every device (real or simulated) in `waymark-backends`.
+
+use waymark::{config, demo, plan};
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// waymark: voice-first indoor navigation for blind and visually impaired people.
+///
+/// A wearer says "Take me to room 104", confirms, and is guided by short spoken prompts
+/// from ArUco markers that a pan-tilt camera keeps in view. Without a real rig, `demo`
+/// runs the whole loop on a simulated building with a simulated walker.
+#[derive(Parser, Debug)]
+#[command(name = "waymark", version, about, long_about)]
+struct Cli {
+    /// Configuration file (TOML). Also read from $WAYMARK_CONFIG. Without one, defaults
+    /// are used (the simulated building, metres, novice verbosity).
+    #[arg(long, global = true, env = "WAYMARK_CONFIG")]
+    config: Option<PathBuf>,
+
+    /// More log output (repeat for more). Logs go to stderr and never speak.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
+
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Guide a simulated wearer through the demo building, printing a timestamped
+    /// transcript of everything said and heard.
+    ///
+    /// Without arguments it runs a scripted conversation ("take me to room one oh
+    /// four", "yes", ...) to arrival. With --interactive you type what the wearer says.
+    /// It writes demo.png (map, path graph, route, walked track) and transcript.txt.
+    Demo(demo::DemoArgs),
+
+    /// Prepare a ROS map for navigation: map.yaml in, path graph + picture + summary out.
+    ///
+    /// Computes the clearance map (exact Euclidean distance transform), the Voronoi
+    /// skeleton of free space and the path graph; writes graph.json, a bundle
+    /// (<name>.waymark.json) and plan.png into --out.
+    Plan(plan::PlanArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.verbose);
+    let result = config::Config::load(cli.config.as_deref()).and_then(|cfg| match cli.command {
+        Command::Demo(args) => demo::run(&cfg, &args),
+        Command::Plan(args) => plan::run(&cfg, &args),
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("WAYMARK_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+}

@@ -77,6 +77,17 @@ pub struct GuidanceConfig {
     pub arrival_radius_m: f64,
     /// Farther than this from the route counts as off route.
     pub off_route_m: f64,
+    /// The heading to hold while walking points at the route this far ahead of the
+    /// wearer's projection onto it (never past the next waypoint), as a pure-pursuit
+    /// controller does (the paper's robot uses 1 m). A wearer who drifts sideways is thus
+    /// turned back onto the route line long before a wall, instead of aiming only at the
+    /// far waypoint. Zero aims at the waypoint itself.
+    pub lookahead_m: f64,
+    /// A person keeps turning for a moment after hearing "Stop." (the time to say it
+    /// plus their reaction). While a turn is in progress the guide measures the turning
+    /// rate and says stop early by `rate × stop_anticipation_s`, so the wearer ends up
+    /// on the target heading instead of overshooting it. Zero disables anticipation.
+    pub stop_anticipation_s: f64,
 }
 
 impl Default for GuidanceConfig {
@@ -87,6 +98,8 @@ impl Default for GuidanceConfig {
             waypoint_radius_m: 0.5,
             arrival_radius_m: 0.6,
             off_route_m: 1.0,
+            lookahead_m: 1.5,
+            stop_anticipation_s: 0.5,
         }
     }
 }
@@ -100,6 +113,25 @@ pub struct Guide {
     next: usize,
     rotating: bool,
     arrived: bool,
+    turn: Option<TurnTrack>,
+}
+
+/// How a turn in progress has gone so far, to measure the wearer's turning rate.
+#[derive(Clone, Copy, Debug)]
+struct TurnTrack {
+    start_s: f64,
+    last_s: f64,
+    last_heading_rad: f64,
+    turned_rad: f64,
+}
+
+impl TurnTrack {
+    /// The average turning rate, once the turn has lasted long enough to measure it
+    /// through the pose noise (rad/s, left positive).
+    fn rate_rad_s(&self) -> Option<f64> {
+        let span = self.last_s - self.start_s;
+        (span >= 0.5).then(|| self.turned_rad / span)
+    }
 }
 
 impl Guide {
@@ -112,6 +144,7 @@ impl Guide {
             next,
             rotating: false,
             arrived: false,
+            turn: None,
         }
     }
 
@@ -140,8 +173,20 @@ impl Guide {
         self.rotating
     }
 
-    /// The instruction for the current pose. Advances past reached waypoints.
+    /// The instruction for the current pose. Advances past reached waypoints. Without
+    /// timestamps the turning rate is unknown and stops are not anticipated; prefer
+    /// [`Guide::update_at`].
     pub fn update(&mut self, pose: &Pose2) -> Instruction {
+        self.update_inner(pose, None)
+    }
+
+    /// The instruction for a pose measured at `stamp_s` (seconds). Consecutive stamps
+    /// let the guide measure how fast the wearer turns and anticipate "Stop."
+    pub fn update_at(&mut self, pose: &Pose2, stamp_s: f64) -> Instruction {
+        self.update_inner(pose, Some(stamp_s))
+    }
+
+    fn update_inner(&mut self, pose: &Pose2, stamp_s: Option<f64>) -> Instruction {
         let wps = &self.route.waypoints;
         if self.arrived || wps.is_empty() {
             self.arrived = true;
@@ -172,23 +217,67 @@ impl Guide {
                 break;
             }
         }
-        let leg = leg(pose, wps[self.next], None);
-        let err = leg.dtheta1_rad.abs();
+        let target = wps[self.next];
+        let aim = self.aim_point(p, wps[self.next - 1], target);
+        let leg = leg(pose, target, None);
+        let aim_err = crate::angle::difference(
+            (aim - p).y.atan2((aim - p).x),
+            heading(pose),
+        );
+        let err = aim_err.abs();
+        let h = heading(pose);
+        if self.rotating {
+            if let (Some(t), Some(track)) = (stamp_s, self.turn.as_mut()) {
+                if t > track.last_s {
+                    track.turned_rad += crate::angle::difference(h, track.last_heading_rad);
+                    track.last_s = t;
+                    track.last_heading_rad = h;
+                }
+            }
+        }
         let must_turn = if self.rotating {
-            err > self.config.turn_done_rad
+            // Anticipate the stop when the wearer is turning towards the target.
+            let early = self
+                .turn
+                .and_then(|t| t.rate_rad_s())
+                .filter(|rate| rate.signum() == aim_err.signum())
+                .map_or(0.0, |rate| (rate.abs() * self.config.stop_anticipation_s).min(MAX_ANTICIPATION_RAD));
+            err > self.config.turn_done_rad + early
         } else {
             err > self.config.heading_tolerance_rad
         };
+        if must_turn && (!self.rotating || self.turn.is_none()) {
+            self.turn = stamp_s.map(|t| TurnTrack { start_s: t, last_s: t, last_heading_rad: h, turned_rad: 0.0 });
+        }
+        if !must_turn {
+            self.turn = None;
+        }
         self.rotating = must_turn;
         if must_turn {
-            Instruction::Rotate {
-                angle_rad: leg.dtheta1_rad,
-            }
+            Instruction::Rotate { angle_rad: aim_err }
         } else {
             Instruction::Straight {
                 distance_m: leg.dtrans_m,
             }
         }
+    }
+
+    /// The point to aim at while walking from `prev` to `target`: `lookahead_m` along the
+    /// segment beyond the projection of `p`, clamped to the target.
+    fn aim_point(&self, p: Point2<f64>, prev: Point2<f64>, target: Point2<f64>) -> Point2<f64> {
+        let seg = target - prev;
+        let len = seg.norm();
+        if self.config.lookahead_m <= 0.0 || len <= 1e-9 {
+            return target;
+        }
+        let along = ((p - prev).dot(&seg) / len).clamp(0.0, len);
+        let at = (along + self.config.lookahead_m).min(len);
+        if at >= len - 1e-9 {
+            return target;
+        }
+        let aim = prev + seg * (at / len);
+        // Close to the target, or when the projection lies behind, aim at the target.
+        if (target - p).norm() <= self.config.lookahead_m { target } else { aim }
     }
 
     /// Distance from a point to the rest of the route (from the previous waypoint on), metres.
@@ -217,6 +306,9 @@ impl Guide {
         (wps[i] - p).norm() + crate::graph::polyline_length(&wps[i..])
     }
 }
+
+/// Stops are never anticipated by more than this (radians, 30°).
+const MAX_ANTICIPATION_RAD: f64 = 0.5236;
 
 /// Distance from `p` to the segment `a–b`.
 pub fn distance_to_segment(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
@@ -284,6 +376,39 @@ mod tests {
             Instruction::Arrive
         ));
         assert!(g.arrived());
+    }
+
+    #[test]
+    fn stop_is_anticipated_from_the_measured_turn_rate() {
+        let route = Route::through(vec![Point2::new(0.0, 0.0), Point2::new(0.0, 10.0)]);
+        let cfg = GuidanceConfig { lookahead_m: 0.0, ..GuidanceConfig::default() };
+        // Facing east, the target is north: turn left at 45°/s, one pose every 0.1 s.
+        let mut g = Guide::new(route.clone(), cfg);
+        let rate = 45f64.to_radians();
+        let mut stop_at = None;
+        for i in 0..40 {
+            let t = i as f64 * 0.1;
+            let h = rate * t;
+            if !matches!(g.update_at(&pose2(0.0, 0.0, h), t), Instruction::Rotate { .. }) {
+                stop_at = Some(h);
+                break;
+            }
+        }
+        // Without anticipation "Stop." comes within 10° of the target; with a measured
+        // 45°/s and 0.5 s anticipation it comes about 22° earlier.
+        let remaining = FRAC_PI_2 - stop_at.unwrap();
+        assert!(remaining > 25f64.to_radians() && remaining < 36f64.to_radians(), "{}", remaining.to_degrees());
+        // Untimed updates do not anticipate.
+        let mut g = Guide::new(route, cfg);
+        let mut stop_at = None;
+        for i in 0..40 {
+            let h = rate * i as f64 * 0.1;
+            if !matches!(g.update(&pose2(0.0, 0.0, h)), Instruction::Rotate { .. }) {
+                stop_at = Some(h);
+                break;
+            }
+        }
+        assert!(FRAC_PI_2 - stop_at.unwrap() < 10f64.to_radians());
     }
 
     #[test]

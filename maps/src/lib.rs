@@ -13,10 +13,14 @@
 pub mod angle;
 pub mod bundle;
 pub mod destination;
+pub mod edt;
 pub mod graph;
 pub mod grid;
 pub mod guidance;
 pub mod markers;
+pub mod planner;
 pub mod pose;
 pub mod ros;
 pub mod route;
+pub mod skeleton;
+pub mod synth;

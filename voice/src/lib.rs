@@ -2,3 +2,27 @@
 //!
 //! The dialog state machine, intent parsing, destination matching and the phrasing of
 //! instructions into English. Depends on `waymark-maps` only.
+//!
+//! | module | holds |
+//! |---|---|
+//! | [`numbers`] | text normalisation, spoken numbers → digits |
+//! | [`intent`] | recognised text → [`Intent`] |
+//! | [`matching`] | place names → destination ids ([`Matcher`]) |
+//! | [`prompt`] | what the dialog wants said ([`Prompt`]), as data |
+//! | [`phrasing`] | the one place where English lives ([`Phraser`]) |
+//! | [`dialog`] | the pure state machine ([`Dialog`]): events in, actions out |
+#![deny(missing_docs)]
+
+pub mod intent;
+pub mod matching;
+pub mod numbers;
+
+pub use intent::Intent;
+pub use matching::{MatchResult, Matcher};
+pub mod dialog;
+pub mod phrasing;
+pub mod prompt;
+
+pub use dialog::{Action, Dialog, DialogConfig, Event, PlannedRoute, State, TurretRequest};
+pub use phrasing::{Phraser, Units, Verbosity};
+pub use prompt::{Motion, Place, Priority, Prompt, Relative, Side, Target};

@@ -23,8 +23,8 @@
 //! - the **cross corridor** runs south–north, `x ∈ [20, 22.15]`, `y ∈ [−12, 14]`, and meets
 //!   the main corridor at the one **intersection**;
 //! - twelve **door recesses**, 1.0 m wide and 0.3 m deep, are cut into the main
-//!   corridor's walls: odd rooms (101 … 109) and Restroom East on the south wall, even
-//!   rooms (102 … 110) and Restroom West on the north wall; opposite rooms share an x;
+//!   corridor's walls: odd rooms (101 … 109) and the east restroom on the south wall, even
+//!   rooms (102 … 110) and the west restroom on the north wall; opposite rooms share an x;
 //! - walls are 0.15 m thick around everything walkable; every other cell is unknown.
 //!
 //! The walkable area is 158.1 m² (main 103.2, cross 51.3, recesses 3.6).
@@ -32,10 +32,10 @@
 //! Destinations ([`DESTINATION_IDS`]): `room-101` … `room-110` ("Room 101" …), two
 //! restrooms, `water-fountain`, `fire-extinguisher` and `exit` (the door in the main
 //! corridor's west end wall). There are **two restrooms** so that "nearest restroom" has
-//! a choice: `restroom-west` ("Restroom West", north wall at x = 17.5) and
-//! `restroom-east` ("Restroom East", south wall at x = 42). Both carry the aliases
-//! "restroom", "toilet", "bathroom" and "washroom" (plus "west restroom" / "east
-//! restroom"), so a bare "restroom" matches both and walking distance decides. A
+//! a choice: `restroom-west` ("West restroom", north wall at x = 17.5) and
+//! `restroom-east` ("East restroom", south wall at x = 42). Both carry the aliases
+//! "restroom", "toilet", "bathroom" and "washroom" (plus "restroom west" / "restroom
+//! east"), so a bare "restroom" matches both and walking distance decides. A
 //! destination's `position` lies in the wall (the door or fixture, 5 cm into the wall
 //! cells); its `approach` is a free point 0.4 m in front of the door plane.
 //!
@@ -327,13 +327,13 @@ fn destinations() -> Vec<Destination> {
         .collect();
     out.push(place(
         "restroom-west",
-        "Restroom West",
+        "West restroom",
         &[
             "restroom",
             "toilet",
             "bathroom",
             "washroom",
-            "west restroom",
+            "restroom west",
         ],
         Category::Restroom,
         RESTROOM_WEST.points(),
@@ -341,13 +341,13 @@ fn destinations() -> Vec<Destination> {
     ));
     out.push(place(
         "restroom-east",
-        "Restroom East",
+        "East restroom",
         &[
             "restroom",
             "toilet",
             "bathroom",
             "washroom",
-            "east restroom",
+            "restroom east",
         ],
         Category::Restroom,
         RESTROOM_EAST.points(),

@@ -105,6 +105,8 @@ pub struct Walker {
     /// Commands not yet obeyed: (time they take effect, command), in time order.
     pending: VecDeque<(f64, WalkerCommand)>,
     bumps: u32,
+    /// True while sliding along a wall after a glancing contact.
+    in_contact: bool,
     track: Vec<TrackPoint>,
 }
 
@@ -120,6 +122,7 @@ impl Walker {
             mode: WalkerCommand::Halt,
             pending: VecDeque::new(),
             bumps: 0,
+            in_contact: false,
             track: vec![TrackPoint {
                 t_s: start.stamp_s,
                 pose: start.pose,
@@ -178,8 +181,19 @@ impl Walker {
                 let theta = theta + drift;
                 let to = p + nalgebra::Vector2::new(theta.cos(), theta.sin()) * dist;
                 if self.can_move(p, to) {
+                    self.in_contact = false;
                     pose2(to.x, to.y, theta)
+                } else if let Some(slid) = self.slide(p, to) {
+                    // A glancing contact: like a person trailing the wall with a cane,
+                    // the walker keeps going along it. One contact counts as one bump.
+                    if !self.in_contact {
+                        self.bumps += 1;
+                        self.in_contact = true;
+                        tracing::debug!(t_s = t_end_s, x = p.x, y = p.y, "walker brushed a wall");
+                    }
+                    pose2(slid.x, slid.y, theta)
                 } else {
+                    self.in_contact = false;
                     self.bumps += 1;
                     self.mode = WalkerCommand::Halt;
                     tracing::debug!(t_s = t_end_s, x = p.x, y = p.y, "walker bumped into a wall");
@@ -187,6 +201,21 @@ impl Walker {
                 }
             }
         }
+    }
+
+    /// Where a blocked step ends when the walker slides along the wall instead: the
+    /// step's component along one grid axis, if that is free and the contact is glancing
+    /// (the slide keeps at least half of the step, i.e. less than 60° into the wall).
+    fn slide(&self, from: Point2<f64>, to: Point2<f64>) -> Option<Point2<f64>> {
+        let d = to - from;
+        let along_x = Point2::new(to.x, from.y);
+        let along_y = Point2::new(from.x, to.y);
+        let mut options = [(d.x.abs(), along_x), (d.y.abs(), along_y)];
+        options.sort_by(|a, b| b.0.total_cmp(&a.0));
+        options
+            .into_iter()
+            .find(|&(len, at)| len >= 0.5 * d.norm() && self.can_move(from, at))
+            .map(|(_, at)| at)
     }
 
     fn can_move(&self, from: Point2<f64>, to: Point2<f64>) -> bool {
@@ -307,6 +336,23 @@ mod tests {
         run(&mut w, 5.0, 6.0, 0.1);
         assert_eq!(w.bumps(), 2);
         assert!((position(&w.pose()) - p).norm() < 1e-12);
+        for tp in w.track() {
+            assert!(world.is_free(position(&tp.pose)));
+        }
+    }
+
+    #[test]
+    fn glancing_contact_slides_along_the_wall() {
+        // In the main corridor, heading 20° into the north wall: the walker brushes it
+        // once and keeps going east along it, never entering it.
+        let mut w = walker(WalkerConfig::noiseless(), pose2(3.0, 1.6, 20f64.to_radians()));
+        let world = demo_building().world();
+        w.command(WalkerCommand::Walk, 0.0);
+        run(&mut w, 0.0, 4.0, 0.05);
+        assert_eq!(w.bumps(), 1);
+        assert_eq!(w.mode(), WalkerCommand::Walk);
+        let p = position(&w.pose());
+        assert!(p.x > 5.5, "slid only to {p:?}");
         for tp in w.track() {
             assert!(world.is_free(position(&tp.pose)));
         }

@@ -1,0 +1,9 @@
+//! The `waymark` application: the wiring of maps, voice and backends into commands.
+//!
+//! `main.rs` is the command line; this library holds the commands so that end-to-end
+//! tests can run them (`waymark::demo::simulate`).
+
+pub mod config;
+pub mod demo;
+pub mod plan;
+pub mod render;

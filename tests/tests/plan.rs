@@ -1,0 +1,41 @@
+//! `waymark plan` on the public maps of `../shared/data/maps`.
+
+use std::path::PathBuf;
+
+use waymark::config::Config;
+use waymark::plan::{PlanArgs, run};
+
+fn shared_maps() -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/maps");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("skipping: {} is absent (a fresh clone has no shared data)", dir.display());
+        None
+    }
+}
+
+#[test]
+fn plan_writes_graph_picture_and_bundle() {
+    let Some(maps) = shared_maps() else { return };
+    let out = tempfile::tempdir().unwrap();
+    let args = PlanArgs { map: maps.join("willow/map.yaml"), out: Some(out.path().to_path_buf()), quiet: true };
+    run(&Config::load(None).unwrap(), &args).unwrap();
+    for f in ["graph.json", "plan.png", "willow.waymark.json"] {
+        assert!(out.path().join(f).is_file(), "{f} missing");
+    }
+    let bytes = std::fs::read(out.path().join("willow.waymark.json")).unwrap();
+    let bundle = waymark_maps::bundle::MapBundle::from_json_bytes(&bytes).unwrap();
+    assert_eq!((bundle.grid.width, bundle.grid.height), (584, 526));
+    assert!(bundle.graph.edges.len() > 20);
+}
+
+#[test]
+fn plan_of_a_missing_map_is_a_clear_error() {
+    let out = tempfile::tempdir().unwrap();
+    let args = PlanArgs { map: out.path().join("nope.yaml"), out: Some(out.path().join("o")), quiet: true };
+    let err = run(&Config::load(None).unwrap(), &args).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(msg.contains("nope.yaml"), "{msg}");
+    assert!(!out.path().join("o").exists(), "nothing may be written for a map that cannot be read");
+}

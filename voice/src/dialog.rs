@@ -1,0 +1,1015 @@
+//! The dialog: a pure state machine from events to actions.
+//!
+//! `(state, event) -> (state, actions)`, with no clocks, audio, devices or planner
+//! inside. The app feeds [`Event`]s (recognised speech, poses, planner results, clock
+//! ticks) into [`Dialog::handle`] and executes the [`Action`]s it returns: it phrases
+//! and speaks [`Action::Say`], runs the planner for [`Action::Plan`] and feeds the
+//! answer back as [`Event::Route`], and points the turret.
+//!
+//! **Safety.** Every prompt goes through one function, `Dialog::say`, and that function
+//! refuses any movement prompt (turn, walk) unless the newest pose is fresh: not lost
+//! and no older than [`DialogConfig::stale_after_s`] at the dialog's notion of now (the
+//! latest [`Event::Tick`], or the newest pose stamp if later). Instead the wearer hears
+//! "Please stop, I am looking for a marker." once and the turret sweeps; when a fresh
+//! pose returns, "Marker found." and the current instruction.
+
+use nalgebra::Point2;
+use serde::{Deserialize, Serialize};
+use waymark_maps::destination::{Category, Destination};
+use waymark_maps::guidance::{GuidanceConfig, Guide, Instruction};
+use waymark_maps::pose::{Pose2, PoseEstimate, position};
+use waymark_maps::route::{PlanError, Route};
+
+use crate::intent::{self, Intent};
+use crate::matching::{MatchResult, Matcher};
+use crate::phrasing::{Phraser, Units, Verbosity};
+use crate::prompt::{Place, Prompt, Relative, Side, Target};
+
+/// A route the planner found, and which of the requested goals it leads to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlannedRoute {
+    /// The destination the route ends at (one of the `goals` of [`Action::Plan`]: the
+    /// nearest by walking distance).
+    pub destination_id: String,
+    /// The route, from the pose given in [`Action::Plan`].
+    pub route: Route,
+}
+
+/// What the turret should do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TurretRequest {
+    /// Sweep to find any marker: the pose is lost or stale.
+    Sweep,
+    /// A marker is in view again: keep tracking it.
+    Track {
+        /// The cuboid the new pose was measured from, if known.
+        marker_id: Option<u32>,
+    },
+}
+
+/// Something that happened, fed to [`Dialog::handle`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The app started: greet and ask where to go.
+    Start,
+    /// Speech was recognised.
+    Heard {
+        /// The transcript.
+        text: String,
+        /// Recogniser confidence in `[0, 1]`.
+        confidence: f32,
+    },
+    /// A new pose estimate.
+    Pose(PoseEstimate),
+    /// The localizer lost every marker.
+    PoseLost,
+    /// The planner's answer to [`Action::Plan`].
+    Route(Result<PlannedRoute, PlanError>),
+    /// The clock: now, in seconds on the same clock as pose stamps.
+    Tick(f64),
+}
+
+/// Something the app must do.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Action {
+    /// Speak a prompt (phrase it with [`Dialog::phraser`]).
+    Say(Prompt),
+    /// Plan from `from` to the goal among `goals` (destination ids) that is nearest by
+    /// walking distance; answer with [`Event::Route`] naming that goal.
+    Plan {
+        /// The wearer's pose.
+        from: Pose2,
+        /// Candidate destination ids.
+        goals: Vec<String>,
+    },
+    /// Point the turret.
+    PointTurret(TurretRequest),
+    /// Guidance ended: arrived or cancelled.
+    Finished,
+}
+
+/// Settings of the dialog. Read from the app's TOML; every field has a default.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DialogConfig {
+    /// Tolerances of guidance (heading bands, radii, off-route distance).
+    pub guidance: GuidanceConfig,
+    /// A pose older than this (seconds) is stale: no movement prompt is given from it.
+    pub stale_after_s: f64,
+    /// Farther than [`GuidanceConfig::off_route_m`] from the route for this long
+    /// (seconds) triggers a re-plan. NavCog3 waits 10 s at 6 m; our pose is better.
+    pub off_route_s: f64,
+    /// The same prompt is not said again within this many seconds (unless asked to
+    /// repeat, or it changes what the wearer must do).
+    pub repeat_min_s: f64,
+    /// During guidance, "Sorry, I didn't catch that." at most once per this many seconds.
+    pub reask_min_s: f64,
+    /// Speech below this recogniser confidence is not acted on.
+    pub min_confidence: f32,
+    /// Unit of spoken distances.
+    pub units: Units,
+    /// How much is said.
+    pub verbosity: Verbosity,
+    /// Novices hear "Keep going" after each this many metres of straight walking.
+    pub reassure_every_m: f64,
+    /// Novices hear landmarks (restrooms, fountains, exits, elevators, stairs, fire
+    /// extinguishers; not rooms) they pass within this distance (metres).
+    pub landmark_radius_m: f64,
+    /// Arrival says no side when the place is nearer than this (metres).
+    pub arrival_side_min_m: f64,
+}
+
+impl Default for DialogConfig {
+    fn default() -> Self {
+        Self {
+            guidance: GuidanceConfig::default(),
+            stale_after_s: 0.5,
+            off_route_s: 3.0,
+            repeat_min_s: 4.0,
+            reask_min_s: 5.0,
+            min_confidence: 0.5,
+            units: Units::Metres,
+            verbosity: Verbosity::Novice,
+            reassure_every_m: 10.0,
+            landmark_radius_m: 1.5,
+            arrival_side_min_m: 0.3,
+        }
+    }
+}
+
+/// Where the conversation is. Public so tests and the console can show it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum State {
+    /// Before [`Event::Start`].
+    Idle,
+    /// Waiting for a destination.
+    Ready,
+    /// Asked "Did you mean A or B?".
+    Choosing {
+        /// The offered destination ids, in the order offered.
+        candidates: Vec<String>,
+    },
+    /// Asked "Room 104. Shall I take you there?".
+    Confirming {
+        /// The destination understood.
+        destination_id: String,
+    },
+    /// Waiting for the planner to pick the nearest place of a category.
+    FindingNearest {
+        /// The category asked for.
+        category: Category,
+    },
+    /// Asked "The nearest restroom is …. Shall I take you there?".
+    ConfirmingNearest {
+        /// The category asked for.
+        category: Category,
+        /// The nearest place of it.
+        destination_id: String,
+    },
+    /// Confirmed; waiting for a fresh pose and then for the route.
+    Planning {
+        /// The destination.
+        destination_id: String,
+    },
+    /// Guiding the wearer.
+    Guiding {
+        /// The destination.
+        destination_id: String,
+    },
+}
+
+/// What the wearer was last told to do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Told {
+    Turn(Side),
+    Walk,
+}
+
+/// Guidance in progress.
+#[derive(Clone, Debug)]
+struct Guidance {
+    destination_id: String,
+    guide: Guide,
+    told: Option<Told>,
+    current: Option<Instruction>,
+    leg_index: usize,
+    walked_from: Option<Point2<f64>>,
+    off_route_since_s: Option<f64>,
+    replanning: bool,
+    passed: Vec<String>,
+}
+
+impl Guidance {
+    fn new(destination_id: String, route: Route, config: GuidanceConfig) -> Self {
+        let guide = Guide::new(route, config);
+        Self {
+            destination_id,
+            leg_index: guide.next_index(),
+            guide,
+            told: None,
+            current: None,
+            walked_from: None,
+            off_route_since_s: None,
+            replanning: false,
+            passed: Vec::new(),
+        }
+    }
+}
+
+/// How a prompt is said.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    /// Subject to the repeat rate limit.
+    RateLimited,
+    /// Said even if the same words were said moments ago: the wearer asked, or it
+    /// changes what the wearer must do.
+    Always,
+}
+
+/// The voice dialog. See the module docs.
+#[derive(Clone, Debug)]
+pub struct Dialog {
+    destinations: Vec<Destination>,
+    matcher: Matcher,
+    config: DialogConfig,
+    phraser: Phraser,
+    state: State,
+    now_s: f64,
+    pose: Option<PoseEstimate>,
+    pose_lost: bool,
+    searching: bool,
+    pending_plan: Option<Vec<String>>,
+    guidance: Option<Guidance>,
+    spoken_at: Vec<(String, f64)>,
+    last_prompt: Option<Prompt>,
+    last_reask_s: Option<f64>,
+}
+
+fn side_of(angle_rad: f64) -> Side {
+    if angle_rad >= 0.0 {
+        Side::Left
+    } else {
+        Side::Right
+    }
+}
+
+fn turn_prompt(angle_rad: f64) -> Prompt {
+    Prompt::Turn {
+        side: side_of(angle_rad),
+        around: angle_rad.abs() > 135f64.to_radians(),
+    }
+}
+
+impl Dialog {
+    /// A dialog over the destinations of a map.
+    pub fn new(destinations: Vec<Destination>, config: DialogConfig) -> Self {
+        let matcher = Matcher::new(&destinations);
+        let phraser = Phraser::new(config.units, config.verbosity);
+        Self {
+            destinations,
+            matcher,
+            config,
+            phraser,
+            state: State::Idle,
+            now_s: 0.0,
+            pose: None,
+            pose_lost: false,
+            searching: false,
+            pending_plan: None,
+            guidance: None,
+            spoken_at: Vec::new(),
+            last_prompt: None,
+            last_reask_s: None,
+        }
+    }
+
+    /// Where the conversation is.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The phraser for this dialog's units and verbosity: words [`Action::Say`].
+    pub fn phraser(&self) -> &Phraser {
+        &self.phraser
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DialogConfig {
+        &self.config
+    }
+
+    /// The destinations the dialog knows.
+    pub fn destinations(&self) -> &[Destination] {
+        &self.destinations
+    }
+
+    /// The guide in use while guiding (for displays and the simulator).
+    pub fn guide(&self) -> Option<&Guide> {
+        self.guidance.as_ref().map(|g| &g.guide)
+    }
+
+    /// The dialog's notion of now: the latest tick or pose stamp, seconds.
+    pub fn now_s(&self) -> f64 {
+        self.now_s
+    }
+
+    /// The last prompt said, if any.
+    pub fn last_prompt(&self) -> Option<&Prompt> {
+        self.last_prompt.as_ref()
+    }
+
+    /// True while the newest pose may be guided on.
+    pub fn pose_is_fresh(&self) -> bool {
+        self.fresh_pose().is_some()
+    }
+
+    /// Handles one event and returns what to do, in order.
+    pub fn handle(&mut self, event: Event) -> Vec<Action> {
+        let mut out = Vec::new();
+        match event {
+            Event::Start => {
+                self.reset_activity();
+                self.state = State::Ready;
+                self.say(Prompt::WhereTo, Mode::Always, &mut out);
+            }
+            Event::Heard { text, confidence } => self.on_heard(&text, confidence, &mut out),
+            Event::Pose(p) => self.on_pose(p, &mut out),
+            Event::PoseLost => {
+                self.pose_lost = true;
+                if let Some(g) = &mut self.guidance {
+                    g.off_route_since_s = None;
+                }
+                if self.needs_pose() {
+                    self.start_search(&mut out);
+                }
+            }
+            Event::Route(result) => self.on_route(result, &mut out),
+            Event::Tick(now_s) => {
+                self.now_s = self.now_s.max(now_s);
+                if self.needs_pose() && self.fresh_pose().is_none() {
+                    self.start_search(&mut out);
+                }
+            }
+        }
+        out
+    }
+
+    // ----- pose and safety -----
+
+    fn fresh_pose(&self) -> Option<&PoseEstimate> {
+        if self.pose_lost {
+            return None;
+        }
+        self.pose
+            .as_ref()
+            .filter(|p| p.age_s(self.now_s) <= self.config.stale_after_s)
+    }
+
+    /// True while the dialog depends on a live pose: guiding, or waiting to plan.
+    fn needs_pose(&self) -> bool {
+        self.guidance.is_some() || self.pending_plan.is_some()
+    }
+
+    /// "Please stop, I am looking for a marker." once per loss, and sweep.
+    fn start_search(&mut self, out: &mut Vec<Action>) {
+        if self.searching {
+            return;
+        }
+        self.searching = true;
+        if let Some(g) = &mut self.guidance {
+            // Whatever the wearer was doing, they are now standing still.
+            g.told = None;
+        }
+        self.emit(Prompt::LookingForMarker, out);
+        out.push(Action::PointTurret(TurretRequest::Sweep));
+    }
+
+    /// The single place where prompts are produced. Movement prompts are refused
+    /// unless the pose is fresh; then the wearer is asked to stop instead.
+    fn say(&mut self, prompt: Prompt, how: Mode, out: &mut Vec<Action>) {
+        if prompt.is_movement() && self.fresh_pose().is_none() {
+            if self.searching {
+                if how == Mode::Always {
+                    self.emit(Prompt::LookingForMarker, out);
+                }
+            } else {
+                self.start_search(out);
+            }
+            return;
+        }
+        if how == Mode::RateLimited {
+            let text = self.phraser.say(&prompt);
+            let recent = self
+                .spoken_at
+                .iter()
+                .any(|(t, at)| *t == text && self.now_s - at < self.config.repeat_min_s);
+            if recent {
+                return;
+            }
+        }
+        self.emit(prompt, out);
+    }
+
+    /// Records and pushes a prompt. Only [`Self::say`] and [`Self::start_search`]
+    /// (which only says "stop") call this.
+    fn emit(&mut self, prompt: Prompt, out: &mut Vec<Action>) {
+        let text = self.phraser.say(&prompt);
+        let now = self.now_s;
+        let window = self.config.repeat_min_s;
+        self.spoken_at
+            .retain(|(t, at)| *t != text && now - at < window);
+        self.spoken_at.push((text, now));
+        self.last_prompt = Some(prompt.clone());
+        out.push(Action::Say(prompt));
+    }
+
+    fn on_pose(&mut self, p: PoseEstimate, out: &mut Vec<Action>) {
+        if self.pose.is_some_and(|old| p.stamp_s < old.stamp_s) {
+            return; // out of order
+        }
+        self.now_s = self.now_s.max(p.stamp_s);
+        self.pose = Some(p);
+        self.pose_lost = false;
+        if self.fresh_pose().is_none() {
+            return; // already stale when it arrived
+        }
+        if self.searching {
+            self.searching = false;
+            self.say(Prompt::MarkerFound, Mode::Always, out);
+            out.push(Action::PointTurret(TurretRequest::Track {
+                marker_id: p.marker_id,
+            }));
+            if let Some(g) = &mut self.guidance {
+                g.told = None; // announce the current instruction afresh
+            }
+        }
+        if let Some(goals) = self.pending_plan.take() {
+            out.push(Action::Plan {
+                from: p.world_from_base,
+                goals,
+            });
+        }
+        self.guide_step(out);
+    }
+
+    // ----- guidance -----
+
+    fn destination(&self, id: &str) -> Option<&Destination> {
+        self.destinations.iter().find(|d| d.id == id)
+    }
+
+    fn place(&self, id: &str) -> Place {
+        match self.destination(id) {
+            Some(d) => Place::from(d),
+            None => Place {
+                id: id.to_string(),
+                name: id.to_string(),
+                pronunciation: None,
+            },
+        }
+    }
+
+    /// Turns the instruction for the newest fresh pose into prompts, when it changes.
+    fn guide_step(&mut self, out: &mut Vec<Action>) {
+        let Some(pose) = self.fresh_pose().copied() else {
+            return;
+        };
+        let novice = self.config.verbosity == Verbosity::Novice;
+        let p = position(&pose.world_from_base);
+        let mut says: Vec<(Prompt, Mode)> = Vec::new();
+        let mut plan: Option<Vec<String>> = None;
+        let mut arrived: Option<String> = None;
+        {
+            let Some(g) = self.guidance.as_mut() else {
+                return;
+            };
+            if g.replanning {
+                return; // the wearer was told to stop; wait for the new route
+            }
+            if g.guide.distance_to_route(p) > self.config.guidance.off_route_m {
+                let since = *g.off_route_since_s.get_or_insert(pose.stamp_s);
+                if pose.stamp_s - since >= self.config.off_route_s {
+                    g.replanning = true;
+                    g.told = None;
+                    g.current = None;
+                    g.off_route_since_s = None;
+                    says.push((Prompt::OffRoute, Mode::Always));
+                    plan = Some(vec![g.destination_id.clone()]);
+                }
+            } else {
+                g.off_route_since_s = None;
+            }
+            if plan.is_none() {
+                let instruction = g.guide.update_at(&pose.world_from_base, pose.stamp_s);
+                g.current = Some(instruction);
+                let new_leg = g.guide.next_index() != g.leg_index;
+                g.leg_index = g.guide.next_index();
+                match instruction {
+                    Instruction::Arrive => arrived = Some(g.destination_id.clone()),
+                    Instruction::Rotate { angle_rad } => {
+                        let side = side_of(angle_rad);
+                        if g.told != Some(Told::Turn(side)) {
+                            g.told = Some(Told::Turn(side));
+                            says.push((turn_prompt(angle_rad), Mode::Always));
+                        }
+                    }
+                    Instruction::Straight { distance_m } => match g.told {
+                        Some(Told::Walk) => {
+                            let walked = g.walked_from.map_or(0.0, |from| (p - from).norm());
+                            if novice
+                                && distance_m >= 1.5
+                                && (new_leg || walked >= self.config.reassure_every_m)
+                            {
+                                g.walked_from = Some(p);
+                                says.push((Prompt::KeepGoing { distance_m }, Mode::RateLimited));
+                            }
+                        }
+                        told => {
+                            if matches!(told, Some(Told::Turn(_))) {
+                                says.push((Prompt::Stop, Mode::Always));
+                            }
+                            g.told = Some(Told::Walk);
+                            g.walked_from = Some(p);
+                            says.push((Prompt::GoStraight { distance_m }, Mode::Always));
+                        }
+                    },
+                }
+            }
+        }
+        if novice && arrived.is_none() && plan.is_none() {
+            says.extend(self.landmarks(&pose.world_from_base));
+        }
+        for (prompt, how) in says {
+            self.say(prompt, how, out);
+        }
+        if let Some(goals) = plan {
+            out.push(Action::Plan {
+                from: pose.world_from_base,
+                goals,
+            });
+        }
+        if let Some(id) = arrived {
+            let (side, description) = match self.destination(&id) {
+                Some(d) => {
+                    let (a, dist) = Relative::bearing(&pose.world_from_base, d.position);
+                    let side =
+                        (dist >= self.config.arrival_side_min_m).then(|| Relative::quadrant(a));
+                    (side, d.description.clone())
+                }
+                None => (None, None),
+            };
+            let place = self.place(&id);
+            self.say(
+                Prompt::Arrived {
+                    place,
+                    side,
+                    description,
+                },
+                Mode::Always,
+                out,
+            );
+            self.reset_activity();
+            self.state = State::Ready;
+            out.push(Action::Finished);
+        }
+    }
+
+    /// Places the walking novice is passing now, each announced once.
+    fn landmarks(&mut self, pose: &Pose2) -> Vec<(Prompt, Mode)> {
+        let Some(g) = self.guidance.as_ref() else {
+            return Vec::new();
+        };
+        if g.told != Some(Told::Walk) {
+            return Vec::new();
+        }
+        let goal = g.destination_id.clone();
+        let mut found = Vec::new();
+        for d in &self.destinations {
+            // Rooms and offices line every corridor; only real landmarks are told.
+            let landmark = !matches!(
+                d.category,
+                Category::Room | Category::Office | Category::Other
+            );
+            if !landmark || d.id == goal || g.passed.contains(&d.id) {
+                continue;
+            }
+            let (a, dist) = Relative::bearing(pose, d.position);
+            if dist > self.config.landmark_radius_m {
+                continue;
+            }
+            if let Some(side) = Relative::quadrant(a).side() {
+                found.push((d.id.clone(), Place::from(d), side));
+            }
+        }
+        found.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut says = Vec::new();
+        if let Some(g) = self.guidance.as_mut() {
+            for (id, place, side) in found {
+                g.passed.push(id);
+                says.push((Prompt::Passing { place, side }, Mode::RateLimited));
+            }
+        }
+        says
+    }
+
+    fn on_route(&mut self, result: Result<PlannedRoute, PlanError>, out: &mut Vec<Action>) {
+        match self.state.clone() {
+            State::FindingNearest { category } => match result {
+                Ok(planned)
+                    if self
+                        .destination(&planned.destination_id)
+                        .is_some_and(|d| d.category == category) =>
+                {
+                    let place = self.place(&planned.destination_id);
+                    self.state = State::ConfirmingNearest {
+                        category,
+                        destination_id: planned.destination_id,
+                    };
+                    self.say(
+                        Prompt::ConfirmNearest {
+                            category,
+                            place,
+                            distance_m: planned.route.length_m,
+                        },
+                        Mode::Always,
+                        out,
+                    );
+                }
+                Ok(_) => {}
+                Err(_) => {
+                    self.say(
+                        Prompt::NoRoute {
+                            target: Target::Nearest(category),
+                        },
+                        Mode::Always,
+                        out,
+                    );
+                    self.state = State::Ready;
+                    self.say(Prompt::WhereTo, Mode::Always, out);
+                }
+            },
+            State::Planning { destination_id } => match result {
+                Ok(planned) if planned.destination_id == destination_id => {
+                    let place = self.place(&destination_id);
+                    let distance_m = planned.route.length_m;
+                    self.guidance = Some(Guidance::new(
+                        destination_id.clone(),
+                        planned.route,
+                        self.config.guidance,
+                    ));
+                    self.state = State::Guiding { destination_id };
+                    self.say(
+                        Prompt::RouteSummary { place, distance_m },
+                        Mode::Always,
+                        out,
+                    );
+                    self.start_or_search(out);
+                }
+                Ok(_) => {}
+                Err(_) => {
+                    let place = self.place(&destination_id);
+                    self.reset_activity();
+                    self.say(
+                        Prompt::NoRoute {
+                            target: Target::Place(place),
+                        },
+                        Mode::Always,
+                        out,
+                    );
+                    self.state = State::Ready;
+                    self.say(Prompt::WhereTo, Mode::Always, out);
+                }
+            },
+            State::Guiding { destination_id }
+                if self.guidance.as_ref().is_some_and(|g| g.replanning) =>
+            {
+                match result {
+                    Ok(planned) if planned.destination_id == destination_id => {
+                        if let Some(g) = &mut self.guidance {
+                            let passed = std::mem::take(&mut g.passed);
+                            *g = Guidance::new(
+                                destination_id.clone(),
+                                planned.route,
+                                self.config.guidance,
+                            );
+                            g.passed = passed;
+                        }
+                        self.start_or_search(out);
+                    }
+                    Ok(_) => {}
+                    Err(_) => {
+                        let place = self.place(&destination_id);
+                        self.reset_activity();
+                        self.say(
+                            Prompt::NoRoute {
+                                target: Target::Place(place),
+                            },
+                            Mode::Always,
+                            out,
+                        );
+                        self.state = State::Ready;
+                        out.push(Action::Finished);
+                    }
+                }
+            }
+            _ => {} // an answer nobody waits for any more
+        }
+    }
+
+    /// The first instruction of a new route, or the request to stop if the pose is stale.
+    fn start_or_search(&mut self, out: &mut Vec<Action>) {
+        if self.fresh_pose().is_some() {
+            self.guide_step(out);
+        } else {
+            self.start_search(out);
+        }
+    }
+
+    /// Drops guidance, pending plans and the marker search.
+    fn reset_activity(&mut self) {
+        self.guidance = None;
+        self.pending_plan = None;
+        self.searching = false;
+    }
+
+    // ----- speech -----
+
+    fn guiding(&self) -> bool {
+        matches!(self.state, State::Guiding { .. } | State::Planning { .. })
+    }
+
+    fn not_understood(&mut self, out: &mut Vec<Action>) {
+        if self.guiding() {
+            let now = self.now_s;
+            if self
+                .last_reask_s
+                .is_some_and(|t| now - t < self.config.reask_min_s)
+            {
+                return;
+            }
+            self.last_reask_s = Some(now);
+            self.say(Prompt::NotUnderstood, Mode::RateLimited, out);
+        } else {
+            self.say(Prompt::NotUnderstood, Mode::Always, out);
+        }
+    }
+
+    fn on_heard(&mut self, text: &str, confidence: f32, out: &mut Vec<Action>) {
+        if confidence.is_nan() || confidence < self.config.min_confidence {
+            self.not_understood(out);
+            return;
+        }
+        let intent = intent::parse(text);
+        match intent {
+            Intent::Cancel => return self.cancel(out),
+            Intent::Repeat => return self.repeat(out),
+            Intent::WhatNext => {
+                if self.guiding() {
+                    return self.repeat(out);
+                }
+                return self.say(Prompt::WhereTo, Mode::Always, out);
+            }
+            Intent::WhereAmI => return self.where_am_i(out),
+            Intent::Help => {
+                let guiding = self.guiding();
+                return self.say(Prompt::Help { guiding }, Mode::Always, out);
+            }
+            Intent::HowFar => return self.how_far(out),
+            _ => {}
+        }
+        match self.state.clone() {
+            State::Guiding { destination_id } | State::Planning { destination_id } => {
+                match intent {
+                    Intent::GoTo { .. } | Intent::Nearest { .. } => {
+                        let place = self.place(&destination_id);
+                        self.say(Prompt::Busy { place }, Mode::Always, out);
+                    }
+                    Intent::Unknown => self.not_understood(out),
+                    _ => {} // a stray "yes" or "no" during guidance says nothing
+                }
+            }
+            State::Choosing { candidates } => match intent {
+                Intent::Choose { index } => {
+                    let i = if index == usize::MAX {
+                        candidates.len().saturating_sub(1)
+                    } else {
+                        index
+                    };
+                    match candidates.get(i) {
+                        Some(id) => self.confirm(id.clone(), out),
+                        None => self.ask_choice(candidates, out),
+                    }
+                }
+                Intent::GoTo { target } => match self.matcher.match_among(&target, &candidates) {
+                    MatchResult::One(id) => self.confirm(id, out),
+                    _ => self.resolve(&target, out),
+                },
+                Intent::Unknown => {
+                    let heard = intent::normalize(text);
+                    match self.matcher.match_among(&heard, &candidates) {
+                        MatchResult::One(id) => self.confirm(id, out),
+                        _ => match self.matcher.match_target(&heard) {
+                            MatchResult::One(id) => self.confirm(id, out),
+                            _ => {
+                                self.say(Prompt::NotUnderstood, Mode::Always, out);
+                                self.ask_choice(candidates, out);
+                            }
+                        },
+                    }
+                }
+                Intent::No => self.ask_where_to(out),
+                Intent::Nearest { category } => self.find_nearest(category, out),
+                _ => self.ask_choice(candidates, out),
+            },
+            State::Confirming { destination_id }
+            | State::ConfirmingNearest { destination_id, .. } => match intent {
+                Intent::Yes => {
+                    self.state = State::Planning {
+                        destination_id: destination_id.clone(),
+                    };
+                    self.request_plan(vec![destination_id], out);
+                }
+                Intent::No => self.ask_where_to(out),
+                Intent::GoTo { target } => self.resolve(&target, out),
+                Intent::Nearest { category } => self.find_nearest(category, out),
+                _ => {
+                    let heard = intent::normalize(text);
+                    if self.bare_name(&heard, out) {
+                        return;
+                    }
+                    self.say(Prompt::NotUnderstood, Mode::Always, out);
+                    let again = self.last_question();
+                    if let Some(q) = again {
+                        self.say(q, Mode::Always, out);
+                    }
+                }
+            },
+            State::Idle | State::Ready | State::FindingNearest { .. } => match intent {
+                Intent::GoTo { target } => self.resolve(&target, out),
+                Intent::Nearest { category } => self.find_nearest(category, out),
+                Intent::Unknown => {
+                    let heard = intent::normalize(text);
+                    if !self.bare_name(&heard, out) {
+                        self.not_understood(out);
+                    }
+                }
+                _ => self.ask_where_to(out),
+            },
+        }
+    }
+
+    /// The confirmation question of the current state, to ask again.
+    fn last_question(&self) -> Option<Prompt> {
+        match &self.state {
+            State::Confirming { destination_id } => Some(Prompt::Confirm {
+                place: self.place(destination_id),
+            }),
+            State::ConfirmingNearest { .. } => self
+                .last_prompt
+                .clone()
+                .filter(|p| matches!(p, Prompt::ConfirmNearest { .. })),
+            _ => None,
+        }
+    }
+
+    /// Treats text outside the grammar as a place name when it clearly is one.
+    fn bare_name(&mut self, heard: &str, out: &mut Vec<Action>) -> bool {
+        match self.matcher.match_target(heard) {
+            MatchResult::One(_) | MatchResult::Ambiguous(_) => {
+                self.resolve(heard, out);
+                true
+            }
+            MatchResult::None { .. } => false,
+        }
+    }
+
+    fn ask_where_to(&mut self, out: &mut Vec<Action>) {
+        self.state = State::Ready;
+        self.pending_plan = None;
+        self.say(Prompt::WhereTo, Mode::Always, out);
+    }
+
+    fn ask_choice(&mut self, candidates: Vec<String>, out: &mut Vec<Action>) {
+        let places = candidates.iter().map(|id| self.place(id)).collect();
+        self.state = State::Choosing { candidates };
+        self.say(Prompt::Choose { places }, Mode::Always, out);
+    }
+
+    fn confirm(&mut self, id: String, out: &mut Vec<Action>) {
+        let place = self.place(&id);
+        self.state = State::Confirming { destination_id: id };
+        self.say(Prompt::Confirm { place }, Mode::Always, out);
+    }
+
+    /// "Take me to X": confirm one, ask between several, or say it is unknown.
+    fn resolve(&mut self, target: &str, out: &mut Vec<Action>) {
+        match self.matcher.match_target(target) {
+            MatchResult::One(id) => self.confirm(id, out),
+            MatchResult::Ambiguous(ids) => self.ask_choice(ids, out),
+            MatchResult::None { suggestions } => {
+                self.state = State::Ready;
+                let suggestions = suggestions.iter().map(|id| self.place(id)).collect();
+                self.say(
+                    Prompt::UnknownPlace {
+                        heard: target.to_string(),
+                        suggestions,
+                    },
+                    Mode::Always,
+                    out,
+                );
+            }
+        }
+    }
+
+    /// "Nearest restroom": let the planner pick by walking distance.
+    fn find_nearest(&mut self, category: Category, out: &mut Vec<Action>) {
+        let mut goals: Vec<String> = self
+            .destinations
+            .iter()
+            .filter(|d| d.category == category)
+            .map(|d| d.id.clone())
+            .collect();
+        goals.sort();
+        if goals.is_empty() {
+            self.state = State::Ready;
+            self.say(Prompt::NoneOfCategory { category }, Mode::Always, out);
+            return;
+        }
+        self.state = State::FindingNearest { category };
+        self.request_plan(goals, out);
+    }
+
+    /// Plans now from a fresh pose, or asks the wearer to stop and plans when one comes.
+    fn request_plan(&mut self, goals: Vec<String>, out: &mut Vec<Action>) {
+        match self.fresh_pose() {
+            Some(p) => out.push(Action::Plan {
+                from: p.world_from_base,
+                goals,
+            }),
+            None => {
+                self.pending_plan = Some(goals);
+                self.start_search(out);
+            }
+        }
+    }
+
+    fn cancel(&mut self, out: &mut Vec<Action>) {
+        let active = self.guiding();
+        self.reset_activity();
+        self.state = State::Ready;
+        self.say(Prompt::Cancelled, Mode::Always, out);
+        if active {
+            out.push(Action::Finished);
+        }
+    }
+
+    /// "Repeat": the current instruction during guidance, else the last prompt.
+    fn repeat(&mut self, out: &mut Vec<Action>) {
+        let current = self
+            .guidance
+            .as_ref()
+            .filter(|g| !g.replanning)
+            .and_then(|g| g.current);
+        let prompt = match current {
+            Some(Instruction::Rotate { angle_rad }) => Some(turn_prompt(angle_rad)),
+            Some(Instruction::Straight { distance_m }) => Some(Prompt::GoStraight { distance_m }),
+            Some(Instruction::Arrive) | None => self.last_prompt.clone(),
+        };
+        self.say(prompt.unwrap_or(Prompt::WhereTo), Mode::Always, out);
+    }
+
+    fn where_am_i(&mut self, out: &mut Vec<Action>) {
+        let Some(pose) = self.fresh_pose().copied() else {
+            return self.say(Prompt::PositionUnknown, Mode::Always, out);
+        };
+        let p = position(&pose.world_from_base);
+        let nearest = self
+            .destinations
+            .iter()
+            .min_by(|a, b| (a.position - p).norm().total_cmp(&(b.position - p).norm()));
+        let prompt = match nearest {
+            Some(d) => {
+                let (a, distance_m) = Relative::bearing(&pose.world_from_base, d.position);
+                Prompt::WhereAmI {
+                    place: Place::from(d),
+                    direction: Relative::from_angle(a),
+                    distance_m,
+                }
+            }
+            None => Prompt::NothingNearby,
+        };
+        self.say(prompt, Mode::Always, out);
+    }
+
+    fn how_far(&mut self, out: &mut Vec<Action>) {
+        let Some(g) = self.guidance.as_ref() else {
+            return self.say(Prompt::NotGuiding, Mode::Always, out);
+        };
+        let distance_m = match self.pose {
+            Some(p) => g.guide.remaining_m(position(&p.world_from_base)),
+            None => g.guide.route().length_m,
+        };
+        let place = self.place(&g.destination_id);
+        self.say(Prompt::Remaining { place, distance_m }, Mode::Always, out);
+    }
+}

@@ -1,0 +1,621 @@
+//! The one place where English lives.
+//!
+//! [`Phraser::say`] turns a [`Prompt`] into a short, calm sentence. Distances are
+//! rounded the way people say them (never "5.73 metres"): below 10 to the nearest
+//! whole unit (at least 1, and "1 metre" is singular), from 10 to 50 to the nearest 5,
+//! above that to the nearest 10. The rule applies to the number in the wearer's unit:
+//! metres, feet (0.3048 m exactly) or their own steps.
+
+use serde::{Deserialize, Serialize};
+use waymark_maps::destination::Category;
+
+use crate::intent::category_words;
+use crate::prompt::{Place, Prompt, Relative, Side, Target};
+
+/// One foot in metres, exactly (international foot).
+pub const FOOT_M: f64 = 0.3048;
+
+/// The unit distances are spoken in.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Units {
+    /// Metres.
+    #[default]
+    #[serde(alias = "meters")]
+    Metres,
+    /// Feet (0.3048 m).
+    Feet,
+    /// The wearer's own steps.
+    Steps {
+        /// Length of one step, metres (typically 0.6–0.8).
+        step_length_m: f64,
+    },
+}
+
+/// How much is said.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Verbosity {
+    /// For first-time users: landmarks, reassurance on long straight legs, hints
+    /// ("Say yes or no.") and arrival descriptions.
+    #[default]
+    Novice,
+    /// Only turns and arrival; no reassurance, landmarks or hints.
+    Expert,
+}
+
+/// Words prompts. The only place in waymark that knows English.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Phraser {
+    /// The unit for distances.
+    pub units: Units,
+    /// How much is said.
+    pub verbosity: Verbosity,
+}
+
+/// Rounds a distance (already in the spoken unit) the way it is said: below 10 to
+/// the nearest 1 (at least 1), 10–50 to the nearest 5, above 50 to the nearest 10.
+pub fn round_spoken(value: f64) -> u64 {
+    if !value.is_finite() || value < 0.0 {
+        return 1;
+    }
+    let step = if value < 9.5 {
+        1.0
+    } else if value < 50.0 {
+        5.0
+    } else {
+        10.0
+    };
+    // In range and non-negative: the cast cannot wrap.
+    ((value / step).round() * step).max(1.0) as u64
+}
+
+/// First words of names that are common nouns, lowercased in mid-sentence ("arrived at
+/// room 104"); other names keep their capitals ("arrived at Doctor Lee's office").
+const COMMON_FIRST_WORDS: &[&str] = &[
+    "room",
+    "restroom",
+    "rest",
+    "toilet",
+    "toilets",
+    "bathroom",
+    "washroom",
+    "water",
+    "drinking",
+    "fountain",
+    "exit",
+    "main",
+    "front",
+    "back",
+    "side",
+    "rear",
+    "emergency",
+    "elevator",
+    "elevators",
+    "lift",
+    "stairs",
+    "staircase",
+    "stairway",
+    "stairwell",
+    "fire",
+    "office",
+    "lab",
+    "laboratory",
+    "kitchen",
+    "conference",
+    "meeting",
+    "lobby",
+    "entrance",
+    "reception",
+    "cafeteria",
+    "library",
+    "classroom",
+    "lecture",
+    "men's",
+    "women's",
+    "mens",
+    "womens",
+    "ladies",
+    "accessible",
+    "north",
+    "south",
+    "east",
+    "west",
+    "staff",
+    "student",
+    "computer",
+    "printer",
+    "copy",
+    "mail",
+    "break",
+    "storage",
+    "server",
+    "study",
+    "waiting",
+    "information",
+    "security",
+    "hall",
+    "hallway",
+    "corridor",
+    "door",
+    "desk",
+    "vending",
+    "coffee",
+];
+
+fn capitalize(s: &str) -> String {
+    let mut c = s.chars();
+    match c.next() {
+        Some(f) => f.to_uppercase().chain(c).collect(),
+        None => String::new(),
+    }
+}
+
+/// True when a name is made of common nouns ("water fountain", "west restroom"): such a
+/// name is lowercased in mid-sentence and takes "the", unless it ends in a number
+/// ("room 104" is said without an article). Other names keep their capitals and take no
+/// article ("Doctor Lee's office").
+fn is_common_name(spoken: &str) -> bool {
+    let first = spoken.split_whitespace().next().unwrap_or("").to_lowercase();
+    COMMON_FIRST_WORDS.contains(&first.as_str())
+}
+
+fn ends_in_number(spoken: &str) -> bool {
+    spoken
+        .split_whitespace()
+        .last()
+        .is_some_and(|w| w.chars().next().is_some_and(|c| c.is_ascii_digit()))
+}
+
+/// A name as said in mid-sentence: "room 104", "the west restroom", "Doctor Lee's office".
+fn mid(place: &Place) -> String {
+    let s = place.spoken();
+    if !is_common_name(s) {
+        return s.to_string();
+    }
+    let words: Vec<String> = s
+        .split_whitespace()
+        .map(|w| {
+            if COMMON_FIRST_WORDS.contains(&w.to_lowercase().as_str()) {
+                w.to_lowercase()
+            } else {
+                w.to_string()
+            }
+        })
+        .collect();
+    let name = words.join(" ");
+    if ends_in_number(s) { name } else { format!("the {name}") }
+}
+
+/// A name as said at the start of a sentence.
+fn start(place: &Place) -> String {
+    capitalize(&mid(place))
+}
+
+/// "a", "a or b", "a, b or c".
+fn list(items: &[String], conjunction: &str) -> String {
+    match items {
+        [] => String::new(),
+        [one] => one.clone(),
+        [init @ .., last] => format!("{} {conjunction} {last}", init.join(", ")),
+    }
+}
+
+/// Where something is, as said after "It is": "on your right", "straight ahead".
+fn relative_words(r: Relative) -> &'static str {
+    match r {
+        Relative::Ahead => "straight ahead",
+        Relative::AheadLeft => "ahead on your left",
+        Relative::Left => "on your left",
+        Relative::BehindLeft => "behind you on your left",
+        Relative::Behind => "behind you",
+        Relative::BehindRight => "behind you on your right",
+        Relative::Right => "on your right",
+        Relative::AheadRight => "ahead on your right",
+    }
+}
+
+fn side_words(s: Side) -> &'static str {
+    match s {
+        Side::Left => "left",
+        Side::Right => "right",
+    }
+}
+
+/// True when a place's name is just its category ("Restroom"), so "the nearest
+/// restroom is restroom" is not said.
+fn name_is_category(place: &Place, category: Category) -> bool {
+    place.spoken().trim().to_lowercase() == category_words(category)
+}
+
+/// "is" or "are" for a category ("the nearest stairs are").
+fn verb(category: Category) -> &'static str {
+    if category == Category::Stairs {
+        "are"
+    } else {
+        "is"
+    }
+}
+
+impl Phraser {
+    /// A phraser with the given unit and verbosity.
+    pub fn new(units: Units, verbosity: Verbosity) -> Self {
+        Self { units, verbosity }
+    }
+
+    /// A distance in the wearer's unit, rounded: "6 metres", "1 metre", "20 feet",
+    /// "1 foot", "8 steps".
+    pub fn distance(&self, metres: f64) -> String {
+        let (value, one, many) = match self.units {
+            Units::Metres => (metres, "metre", "metres"),
+            Units::Feet => (metres / FOOT_M, "foot", "feet"),
+            Units::Steps { step_length_m } => {
+                let step = if step_length_m.is_finite() && step_length_m > 0.1 {
+                    step_length_m
+                } else {
+                    0.7
+                };
+                (metres / step, "step", "steps")
+            }
+        };
+        let n = round_spoken(value);
+        format!("{n} {}", if n == 1 { one } else { many })
+    }
+
+    fn novice(&self) -> bool {
+        self.verbosity == Verbosity::Novice
+    }
+
+    /// The sentence for a prompt.
+    pub fn say(&self, prompt: &Prompt) -> String {
+        match prompt {
+            Prompt::WhereTo => "Where would you like to go?".to_string(),
+            Prompt::Confirm { place } => {
+                let hint = if self.novice() { " Say yes or no." } else { "" };
+                format!("{}. Shall I take you there?{hint}", start(place))
+            }
+            Prompt::ConfirmNearest {
+                category,
+                place,
+                distance_m,
+            } => {
+                let cat = category_words(*category);
+                let d = self.distance(*distance_m);
+                if name_is_category(place, *category) {
+                    format!(
+                        "The nearest {cat} {} about {d} away. Shall I take you there?",
+                        verb(*category)
+                    )
+                } else {
+                    format!(
+                        "The nearest {cat} {} {}, about {d}. Shall I take you there?",
+                        verb(*category),
+                        mid(place)
+                    )
+                }
+            }
+            Prompt::Choose { places } => match places.as_slice() {
+                [] => self.say(&Prompt::WhereTo),
+                _ => {
+                    let names: Vec<String> = places.iter().map(mid).collect();
+                    format!("Did you mean {}?", list(&names, "or"))
+                }
+            },
+            Prompt::UnknownPlace { heard, suggestions } => {
+                let first = if heard.trim().is_empty() {
+                    "I don't know that place.".to_string()
+                } else {
+                    format!("I don't know {}.", heard.trim())
+                };
+                let names: Vec<String> = suggestions.iter().map(mid).collect();
+                match names.as_slice() {
+                    [] => first,
+                    [one] => format!("{first} A place with a similar name: {one}."),
+                    many => format!("{first} Places with similar names: {}.", many.join(", ")),
+                }
+            }
+            Prompt::NoneOfCategory { category } => {
+                format!("I don't know of any {} here.", category_words(*category))
+            }
+            Prompt::RouteSummary { place, distance_m }
+            | Prompt::Remaining { place, distance_m } => {
+                format!(
+                    "{} is about {} away.",
+                    start(place),
+                    self.distance(*distance_m)
+                )
+            }
+            Prompt::Turn { side, around } => {
+                if *around {
+                    format!("Turn around slowly, to your {}.", side_words(*side))
+                } else {
+                    format!("Turn slowly {}.", side_words(*side))
+                }
+            }
+            Prompt::Stop => "Stop.".to_string(),
+            Prompt::GoStraight { distance_m } => {
+                format!("Go straight, about {}.", self.distance(*distance_m))
+            }
+            Prompt::KeepGoing { distance_m } => {
+                format!("Keep going, about {}.", self.distance(*distance_m))
+            }
+            Prompt::Passing { place, side } => {
+                format!("{} is on your {}.", start(place), side_words(*side))
+            }
+            Prompt::Arrived {
+                place,
+                side,
+                description,
+            } => {
+                let mut s = format!("You have arrived at {}.", mid(place));
+                if let Some(r) = side {
+                    s.push_str(&format!(" It is {}.", relative_words(*r)));
+                }
+                if self.novice()
+                    && let Some(d) = description
+                        .as_deref()
+                        .map(str::trim)
+                        .filter(|d| !d.is_empty())
+                {
+                    s.push(' ');
+                    s.push_str(d);
+                    if !d.ends_with(['.', '!', '?']) {
+                        s.push('.');
+                    }
+                }
+                s
+            }
+            Prompt::OffRoute => "You are off the route. Finding a new way.".to_string(),
+            Prompt::LookingForMarker => "Please stop, I am looking for a marker.".to_string(),
+            Prompt::MarkerFound => "Marker found.".to_string(),
+            Prompt::Cancelled => "Guidance cancelled.".to_string(),
+            Prompt::NotUnderstood => "Sorry, I didn't catch that.".to_string(),
+            Prompt::WhereAmI {
+                place,
+                direction,
+                distance_m,
+            } => {
+                if *distance_m < 0.75 {
+                    format!("You are at {}.", mid(place))
+                } else {
+                    format!(
+                        "You are near {}. It is {}, about {}.",
+                        mid(place),
+                        relative_words(*direction),
+                        self.distance(*distance_m)
+                    )
+                }
+            }
+            Prompt::PositionUnknown => {
+                "I don't know where you are yet. I am looking for a marker.".to_string()
+            }
+            Prompt::NothingNearby => "I don't know any places near you.".to_string(),
+            Prompt::NoRoute { target } => match target {
+                Target::Place(place) => {
+                    format!("I cannot find a way to {} from here.", mid(place))
+                }
+                Target::Nearest(category) => format!(
+                    "I cannot find a way to the nearest {} from here.",
+                    category_words(*category)
+                ),
+            },
+            Prompt::NotGuiding => {
+                "You are not being guided. Where would you like to go?".to_string()
+            }
+            Prompt::Busy { place } => {
+                format!("You are being guided to {}. Say cancel first.", mid(place))
+            }
+            Prompt::Help { guiding: true } => {
+                "You can say: repeat, how far, where am I, or cancel.".to_string()
+            }
+            Prompt::Help { guiding: false } => {
+                "You can say: take me to, and a place; nearest restroom; where am I; or repeat."
+                    .to_string()
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn place(name: &str) -> Place {
+        Place {
+            id: name.to_lowercase().replace(' ', "-"),
+            name: name.into(),
+            pronunciation: None,
+        }
+    }
+
+    fn metres() -> Phraser {
+        Phraser::default()
+    }
+
+    #[test]
+    fn rounding_rule() {
+        assert_eq!(round_spoken(5.73), 6);
+        assert_eq!(round_spoken(0.2), 1);
+        assert_eq!(round_spoken(1.4), 1);
+        assert_eq!(round_spoken(9.4), 9);
+        assert_eq!(round_spoken(9.6), 10);
+        assert_eq!(round_spoken(12.4), 10);
+        assert_eq!(round_spoken(12.6), 15);
+        assert_eq!(round_spoken(23.0), 25);
+        assert_eq!(round_spoken(49.0), 50);
+        assert_eq!(round_spoken(54.0), 50);
+        assert_eq!(round_spoken(56.0), 60);
+        assert_eq!(round_spoken(f64::NAN), 1);
+    }
+
+    #[test]
+    fn distances_in_metres_feet_and_steps() {
+        let m = metres();
+        assert_eq!(m.distance(5.73), "6 metres");
+        assert_eq!(m.distance(0.4), "1 metre");
+        assert_eq!(m.distance(1.2), "1 metre");
+        assert_eq!(m.distance(23.0), "25 metres");
+        assert_eq!(m.distance(73.0), "70 metres");
+        let ft = Phraser::new(Units::Feet, Verbosity::Novice);
+        // 0.3048 exactly: 3.048 m is 10 ft; NavCog's 0.3024 would make it 10.08.
+        assert_eq!(ft.distance(3.048), "10 feet");
+        assert_eq!(ft.distance(0.3048), "1 foot");
+        assert_eq!(ft.distance(2.0), "7 feet"); // 6.56 ft
+        // 2.88 m is 9.45 ft → "9 feet"; NavCog's 0.3024 gives 9.52 → "10 feet".
+        assert_eq!(ft.distance(2.88), "9 feet");
+        assert_eq!(ft.distance(7.5), "25 feet"); // 24.6 ft
+        assert!((FOOT_M - 0.3048).abs() < 1e-15);
+        let st = Phraser::new(
+            Units::Steps {
+                step_length_m: 0.75,
+            },
+            Verbosity::Novice,
+        );
+        assert_eq!(st.distance(6.0), "8 steps");
+        assert_eq!(st.distance(0.5), "1 step");
+        assert_eq!(st.distance(15.0), "20 steps");
+    }
+
+    #[test]
+    fn phrases() {
+        let p = metres();
+        let r104 = place("Room 104");
+        assert_eq!(p.say(&Prompt::WhereTo), "Where would you like to go?");
+        assert_eq!(
+            p.say(&Prompt::Confirm {
+                place: r104.clone()
+            }),
+            "Room 104. Shall I take you there? Say yes or no."
+        );
+        assert_eq!(
+            Phraser::new(Units::Metres, Verbosity::Expert).say(&Prompt::Confirm {
+                place: r104.clone()
+            }),
+            "Room 104. Shall I take you there?"
+        );
+        assert_eq!(
+            p.say(&Prompt::Choose {
+                places: vec![place("Room 101"), place("Room 110")]
+            }),
+            "Did you mean room 101 or room 110?"
+        );
+        assert_eq!(
+            p.say(&Prompt::UnknownPlace {
+                heard: "room 111".into(),
+                suggestions: vec![place("Room 103"), place("Room 108")]
+            }),
+            "I don't know room 111. Places with similar names: room 103, room 108."
+        );
+        let turn = |side, around| p.say(&Prompt::Turn { side, around });
+        assert_eq!(turn(Side::Left, false), "Turn slowly left.");
+        assert_eq!(turn(Side::Right, false), "Turn slowly right.");
+        assert_eq!(turn(Side::Left, true), "Turn around slowly, to your left.");
+        assert_eq!(p.say(&Prompt::Stop), "Stop.");
+        assert_eq!(
+            p.say(&Prompt::GoStraight { distance_m: 5.73 }),
+            "Go straight, about 6 metres."
+        );
+        assert_eq!(
+            p.say(&Prompt::KeepGoing { distance_m: 4.2 }),
+            "Keep going, about 4 metres."
+        );
+        assert_eq!(
+            p.say(&Prompt::Arrived {
+                place: r104.clone(),
+                side: Some(Relative::Right),
+                description: Some("The door opens inwards".into())
+            }),
+            "You have arrived at room 104. It is on your right. The door opens inwards."
+        );
+        assert_eq!(
+            Phraser::new(Units::Metres, Verbosity::Expert).say(&Prompt::Arrived {
+                place: r104.clone(),
+                side: Some(Relative::Right),
+                description: Some("The door opens inwards".into())
+            }),
+            "You have arrived at room 104. It is on your right."
+        );
+        assert_eq!(
+            p.say(&Prompt::WhereAmI {
+                place: place("Room 103"),
+                direction: Relative::AheadLeft,
+                distance_m: 2.2
+            }),
+            "You are near room 103. It is ahead on your left, about 2 metres."
+        );
+        assert_eq!(
+            p.say(&Prompt::NoRoute {
+                target: Target::Place(r104.clone())
+            }),
+            "I cannot find a way to room 104 from here."
+        );
+        assert_eq!(
+            p.say(&Prompt::RouteSummary {
+                place: r104.clone(),
+                distance_m: 21.0
+            }),
+            "Room 104 is about 20 metres away."
+        );
+        assert_eq!(
+            p.say(&Prompt::ConfirmNearest {
+                category: Category::Restroom,
+                place: place("Men's restroom"),
+                distance_m: 24.0
+            }),
+            "The nearest restroom is the men's restroom, about 25 metres. Shall I take you there?"
+        );
+        assert_eq!(
+            p.say(&Prompt::ConfirmNearest {
+                category: Category::Restroom,
+                place: place("Restroom"),
+                distance_m: 24.0
+            }),
+            "The nearest restroom is about 25 metres away. Shall I take you there?"
+        );
+        assert_eq!(
+            p.say(&Prompt::LookingForMarker),
+            "Please stop, I am looking for a marker."
+        );
+        assert_eq!(p.say(&Prompt::NotUnderstood), "Sorry, I didn't catch that.");
+    }
+
+    #[test]
+    fn pronunciation_and_proper_names() {
+        let p = metres();
+        let office = Place {
+            id: "office-nguyen".into(),
+            name: "Dr. Nguyen's office".into(),
+            pronunciation: Some("Doctor Win's office".into()),
+        };
+        assert_eq!(
+            p.say(&Prompt::Arrived {
+                place: office.clone(),
+                side: None,
+                description: None
+            }),
+            "You have arrived at Doctor Win's office."
+        );
+        assert_eq!(
+            p.say(&Prompt::Confirm { place: office }),
+            "Doctor Win's office. Shall I take you there? Say yes or no."
+        );
+    }
+
+    #[test]
+    fn units_deserialise() {
+        #[derive(Deserialize)]
+        struct C {
+            units: Units,
+            verbosity: Verbosity,
+        }
+        let c: C = serde_json::from_str(r#"{"units":"feet","verbosity":"expert"}"#)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.units, Units::Feet);
+        assert_eq!(c.verbosity, Verbosity::Expert);
+        let c: C = serde_json::from_str(
+            r#"{"units":{"steps":{"step_length_m":0.7}},"verbosity":"novice"}"#,
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.units, Units::Steps { step_length_m: 0.7 });
+    }
+}

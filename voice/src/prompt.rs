@@ -1,0 +1,393 @@
+//! What the dialog wants said, as data.
+//!
+//! A [`Prompt`] carries meaning and numbers (metres, radians), never English; the
+//! [`crate::phrasing::Phraser`] turns it into a sentence. Each prompt has a
+//! [`Priority`] (safety before guidance before information) for the speech queue, and
+//! a [`Motion`] that says what a walker who obeys it does (used by the simulator).
+
+use nalgebra::Point2;
+use waymark_maps::angle;
+use waymark_maps::destination::{Category, Destination};
+use waymark_maps::pose::{Pose2, heading, position};
+
+/// A destination as a prompt names it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Place {
+    /// Destination id.
+    pub id: String,
+    /// Display name, e.g. `Room 104`.
+    pub name: String,
+    /// How to say the name when it differs from the spelling.
+    pub pronunciation: Option<String>,
+}
+
+impl Place {
+    /// The text to speak: the pronunciation when there is one, else the name.
+    pub fn spoken(&self) -> &str {
+        self.pronunciation.as_deref().unwrap_or(&self.name)
+    }
+}
+
+impl From<&Destination> for Place {
+    fn from(d: &Destination) -> Self {
+        Self {
+            id: d.id.clone(),
+            name: d.name.clone(),
+            pronunciation: d.pronunciation.clone(),
+        }
+    }
+}
+
+/// Left or right.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Side {
+    /// Counter-clockwise, seen from above.
+    Left,
+    /// Clockwise, seen from above.
+    Right,
+}
+
+/// Where something is relative to the wearer's heading, in eight sectors of 45°.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Relative {
+    /// Within 22.5° of straight ahead.
+    Ahead,
+    /// 22.5°–67.5° to the left.
+    AheadLeft,
+    /// 67.5°–112.5° to the left.
+    Left,
+    /// 112.5°–157.5° to the left.
+    BehindLeft,
+    /// Within 22.5° of straight behind.
+    Behind,
+    /// 112.5°–157.5° to the right.
+    BehindRight,
+    /// 67.5°–112.5° to the right.
+    Right,
+    /// 22.5°–67.5° to the right.
+    AheadRight,
+}
+
+impl Relative {
+    /// The sector of a bearing relative to the heading (radians, left positive).
+    pub fn from_angle(relative_rad: f64) -> Self {
+        let deg = angle::normalize(relative_rad).to_degrees();
+        let a = deg.abs();
+        let left = deg > 0.0;
+        match a {
+            a if a <= 22.5 => Relative::Ahead,
+            a if a <= 67.5 => pick(left, Relative::AheadLeft, Relative::AheadRight),
+            a if a <= 112.5 => pick(left, Relative::Left, Relative::Right),
+            a if a <= 157.5 => pick(left, Relative::BehindLeft, Relative::BehindRight),
+            _ => Relative::Behind,
+        }
+    }
+
+    /// The quadrant of a bearing relative to the heading: ahead, left, behind or right
+    /// (90° each). Used on arrival, where "on your right" is what a door is.
+    pub fn quadrant(relative_rad: f64) -> Self {
+        let deg = angle::normalize(relative_rad).to_degrees();
+        match deg {
+            d if d.abs() <= 45.0 => Relative::Ahead,
+            d if d.abs() >= 135.0 => Relative::Behind,
+            d if d > 0.0 => Relative::Left,
+            _ => Relative::Right,
+        }
+    }
+
+    /// The bearing of `target` relative to the heading of `from` (radians, left
+    /// positive) and its distance (metres).
+    pub fn bearing(from: &Pose2, target: Point2<f64>) -> (f64, f64) {
+        let d = target - position(from);
+        let distance = d.norm();
+        if distance < 1e-9 {
+            return (0.0, 0.0);
+        }
+        (angle::difference(d.y.atan2(d.x), heading(from)), distance)
+    }
+
+    /// The side of a sector: left, right, or none when ahead or behind.
+    pub fn side(self) -> Option<Side> {
+        match self {
+            Relative::AheadLeft | Relative::Left | Relative::BehindLeft => Some(Side::Left),
+            Relative::AheadRight | Relative::Right | Relative::BehindRight => Some(Side::Right),
+            Relative::Ahead | Relative::Behind => None,
+        }
+    }
+}
+
+fn pick<T>(left: bool, l: T, r: T) -> T {
+    if left { l } else { r }
+}
+
+/// What a route or a question is about: a named place, or the nearest of a category.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Target {
+    /// A named place.
+    Place(Place),
+    /// The nearest place of a category.
+    Nearest(Category),
+}
+
+/// How urgent a prompt is. Ordered: `Safety > Guidance > Information`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Priority {
+    /// Answers, questions and descriptions; may wait or be dropped.
+    Information,
+    /// Turn-by-turn guidance.
+    Guidance,
+    /// Stop now: interrupts anything.
+    Safety,
+}
+
+/// What a walker who obeys a prompt does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Motion {
+    /// Rotate in place, counter-clockwise.
+    TurnLeft,
+    /// Rotate in place, clockwise.
+    TurnRight,
+    /// Walk straight ahead.
+    Walk,
+    /// Stand still.
+    Halt,
+}
+
+/// Everything the dialog can say, as data. [`crate::phrasing::Phraser::say`] words it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Prompt {
+    /// "Where would you like to go?"
+    WhereTo,
+    /// "Room 104. Shall I take you there? Say yes or no."
+    Confirm {
+        /// The place understood.
+        place: Place,
+    },
+    /// "The nearest restroom is west restroom, about 25 metres. Shall I take you there?"
+    ConfirmNearest {
+        /// The category asked for.
+        category: Category,
+        /// The nearest place of it by walking distance.
+        place: Place,
+        /// Walking distance, metres.
+        distance_m: f64,
+    },
+    /// "Did you mean room 101 or room 110?"
+    Choose {
+        /// The close matches, in the order offered ("the first one" is `places[0]`).
+        places: Vec<Place>,
+    },
+    /// "I don't know room 111. Places with similar names: room 110, room 101."
+    UnknownPlace {
+        /// What was heard, normalised.
+        heard: String,
+        /// Places with similar names, best first (may be empty).
+        suggestions: Vec<Place>,
+    },
+    /// "I don't know of any restroom here."
+    NoneOfCategory {
+        /// The category asked for.
+        category: Category,
+    },
+    /// "Room 104 is about 20 metres away." (when guidance starts)
+    RouteSummary {
+        /// The destination.
+        place: Place,
+        /// Route length, metres.
+        distance_m: f64,
+    },
+    /// "Turn slowly left." / "Turn around slowly, to your left."
+    Turn {
+        /// Which way to turn.
+        side: Side,
+        /// More than 135° to turn.
+        around: bool,
+    },
+    /// "Stop." (the turn is done)
+    Stop,
+    /// "Go straight, about 6 metres."
+    GoStraight {
+        /// Distance to the next waypoint, metres.
+        distance_m: f64,
+    },
+    /// "Keep going, about 4 metres." (novice reassurance on long straight legs)
+    KeepGoing {
+        /// Distance still to walk on this leg, metres.
+        distance_m: f64,
+    },
+    /// "Room 105 is on your left." (novice landmark while walking past)
+    Passing {
+        /// The place passed.
+        place: Place,
+        /// Which side it is on.
+        side: Side,
+    },
+    /// "You have arrived at room 104. It is on your right."
+    Arrived {
+        /// The destination.
+        place: Place,
+        /// Where the place is relative to the wearer's heading; `None` when the wearer
+        /// stands on it.
+        side: Option<Relative>,
+        /// Spoken to novices after arrival.
+        description: Option<String>,
+    },
+    /// "You are off the route. Finding a new way."
+    OffRoute,
+    /// "Please stop, I am looking for a marker."
+    LookingForMarker,
+    /// "Marker found." (followed by the current instruction)
+    MarkerFound,
+    /// "Guidance cancelled."
+    Cancelled,
+    /// "Sorry, I didn't catch that."
+    NotUnderstood,
+    /// "You are near room 103. It is ahead on your left, about 2 metres."
+    WhereAmI {
+        /// The nearest place by straight-line distance.
+        place: Place,
+        /// Where it is relative to the wearer's heading.
+        direction: Relative,
+        /// Straight-line distance, metres.
+        distance_m: f64,
+    },
+    /// "I don't know where you are yet. I am looking for a marker."
+    PositionUnknown,
+    /// "I don't know any places near you." (where am I, with no destinations)
+    NothingNearby,
+    /// "I cannot find a way to room 104 from here."
+    NoRoute {
+        /// Where the route was to go.
+        target: Target,
+    },
+    /// "Room 104 is about 12 metres away." (how far)
+    Remaining {
+        /// The destination.
+        place: Place,
+        /// Remaining walking distance, metres.
+        distance_m: f64,
+    },
+    /// "You are not being guided. Where would you like to go?"
+    NotGuiding,
+    /// "You are being guided to room 104. Say cancel first."
+    Busy {
+        /// The current destination.
+        place: Place,
+    },
+    /// What the wearer can say now.
+    Help {
+        /// True during guidance.
+        guiding: bool,
+    },
+}
+
+impl Prompt {
+    /// How urgent the prompt is.
+    pub fn priority(&self) -> Priority {
+        match self {
+            Prompt::Stop | Prompt::LookingForMarker | Prompt::OffRoute => Priority::Safety,
+            Prompt::Turn { .. }
+            | Prompt::GoStraight { .. }
+            | Prompt::KeepGoing { .. }
+            | Prompt::MarkerFound
+            | Prompt::Arrived { .. }
+            | Prompt::RouteSummary { .. }
+            | Prompt::Cancelled
+            | Prompt::NoRoute { .. } => Priority::Guidance,
+            _ => Priority::Information,
+        }
+    }
+
+    /// What a walker who obeys the prompt does; `None` when it says nothing about moving.
+    pub fn motion(&self) -> Option<Motion> {
+        match self {
+            Prompt::Turn {
+                side: Side::Left, ..
+            } => Some(Motion::TurnLeft),
+            Prompt::Turn {
+                side: Side::Right, ..
+            } => Some(Motion::TurnRight),
+            Prompt::GoStraight { .. } | Prompt::KeepGoing { .. } => Some(Motion::Walk),
+            Prompt::Stop
+            | Prompt::LookingForMarker
+            | Prompt::OffRoute
+            | Prompt::Arrived { .. }
+            | Prompt::Cancelled
+            | Prompt::NoRoute { .. } => Some(Motion::Halt),
+            _ => None,
+        }
+    }
+
+    /// True for prompts that ask the wearer something and wait for the answer (where
+    /// to, yes or no, which one).
+    pub fn expects_answer(&self) -> bool {
+        matches!(
+            self,
+            Prompt::WhereTo
+                | Prompt::Confirm { .. }
+                | Prompt::ConfirmNearest { .. }
+                | Prompt::Choose { .. }
+                | Prompt::UnknownPlace { .. }
+                | Prompt::NoneOfCategory { .. }
+        )
+    }
+
+    /// True for the arrival announcement.
+    pub fn is_arrival(&self) -> bool {
+        matches!(self, Prompt::Arrived { .. })
+    }
+
+    /// True for prompts that make the wearer move (turn or walk). These are never
+    /// issued from a stale or lost pose.
+    pub fn is_movement(&self) -> bool {
+        matches!(
+            self.motion(),
+            Some(Motion::TurnLeft | Motion::TurnRight | Motion::Walk)
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use waymark_maps::pose::pose2;
+
+    #[test]
+    fn sectors_and_quadrants() {
+        assert_eq!(Relative::from_angle(0.1), Relative::Ahead);
+        assert_eq!(
+            Relative::from_angle(45f64.to_radians()),
+            Relative::AheadLeft
+        );
+        assert_eq!(Relative::from_angle(-90f64.to_radians()), Relative::Right);
+        assert_eq!(Relative::from_angle(3.1), Relative::Behind);
+        assert_eq!(
+            Relative::from_angle(-130f64.to_radians()),
+            Relative::BehindRight
+        );
+        assert_eq!(Relative::quadrant(-60f64.to_radians()), Relative::Right);
+        assert_eq!(Relative::quadrant(100f64.to_radians()), Relative::Left);
+        // Facing +x at the origin, a point at (0, -2) is on the right, 2 m away.
+        let (a, d) = Relative::bearing(&pose2(0.0, 0.0, 0.0), Point2::new(0.0, -2.0));
+        assert_eq!(Relative::quadrant(a), Relative::Right);
+        assert!((d - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn priorities_and_motions() {
+        assert!(Prompt::Stop.priority() > Prompt::GoStraight { distance_m: 3.0 }.priority());
+        assert!(Prompt::GoStraight { distance_m: 3.0 }.priority() > Prompt::WhereTo.priority());
+        assert_eq!(
+            Prompt::Turn {
+                side: Side::Left,
+                around: true
+            }
+            .motion(),
+            Some(Motion::TurnLeft)
+        );
+        assert_eq!(Prompt::LookingForMarker.motion(), Some(Motion::Halt));
+        assert_eq!(Prompt::WhereTo.motion(), None);
+        assert!(Prompt::KeepGoing { distance_m: 4.0 }.is_movement());
+        assert!(!Prompt::Stop.is_movement());
+    }
+}
