@@ -107,7 +107,8 @@ impl Config {
         let Some(path) = path else {
             return Ok(Config::default().finish());
         };
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the configuration {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the configuration {}", path.display()))?;
         Self::parse(&text).with_context(|| format!("invalid configuration {}", path.display()))
     }
 
@@ -165,7 +166,10 @@ mod tests {
     #[test]
     fn unknown_keys_are_errors_a_person_can_act_on() {
         let err = Config::parse("[guidance]\nheading_tolerence_deg = 30\n").unwrap_err();
-        assert!(format!("{err:#}").contains("heading_tolerence_deg"), "{err:#}");
+        assert!(
+            format!("{err:#}").contains("heading_tolerence_deg"),
+            "{err:#}"
+        );
     }
 
     #[test]

@@ -33,7 +33,12 @@ use crate::config::Config;
 use crate::render::{Canvas, colour};
 
 /// The conversation `waymark demo` runs when no `--say` is given.
-pub const DEFAULT_SCRIPT: [&str; 4] = ["take me to room one oh four", "yes", "@10 repeat", "@27 where am I"];
+pub const DEFAULT_SCRIPT: [&str; 4] = [
+    "take me to room one oh four",
+    "yes",
+    "@10 repeat",
+    "@27 where am I",
+];
 
 /// Where the default demo starts: at the south end of the cross corridor, facing north,
 /// so that the walk to room 104 turns at the intersection (`x,y,heading°`).
@@ -145,9 +150,16 @@ pub struct Outcome {
 /// Where the wearer's words come from.
 enum Wearer {
     /// A script: answers given in order when asked, and timed lines.
-    Script { answers: VecDeque<String>, timed: Vec<(f64, String)>, due: Option<(f64, String)> },
+    Script {
+        answers: VecDeque<String>,
+        timed: Vec<(f64, String)>,
+        due: Option<(f64, String)>,
+    },
     /// Lines typed on stdin, read by a named thread; `closed` at end of input.
-    Typed { rx: mpsc::Receiver<String>, closed: bool },
+    Typed {
+        rx: mpsc::Receiver<String>,
+        closed: bool,
+    },
 }
 
 impl Wearer {
@@ -159,14 +171,20 @@ impl Wearer {
                 let (t, text) = rest
                     .split_once(' ')
                     .with_context(|| format!("a timed line is `@SECONDS TEXT`, got `{l}`"))?;
-                let t: f64 = t.parse().with_context(|| format!("`{t}` is not a number of seconds in `{l}`"))?;
+                let t: f64 = t
+                    .parse()
+                    .with_context(|| format!("`{t}` is not a number of seconds in `{l}`"))?;
                 timed.push((t, text.trim().to_string()));
             } else {
                 answers.push_back(l.trim().to_string());
             }
         }
         timed.sort_by(|a, b| b.0.total_cmp(&a.0)); // pop from the end: earliest last
-        Ok(Wearer::Script { answers, timed, due: None })
+        Ok(Wearer::Script {
+            answers,
+            timed,
+            due: None,
+        })
     }
 
     /// Called after the system asked something: a scripted wearer answers after a pause.
@@ -234,7 +252,7 @@ impl Simulation {
     pub fn new(cfg: &Config, args: &DemoArgs) -> anyhow::Result<Simulation> {
         let building = demo_building();
         let (clearance, graph) = skeleton::path_graph(&building.grid, &cfg.skeleton);
-        let planner = Planner::with_config(&building.grid, &graph, Some(&clearance), cfg.planner.clone());
+        let planner = Planner::with_config(&building.grid, &graph, Some(&clearance), cfg.planner);
         let start = parse_start(&args.start)?;
         let world = Arc::new(building.world());
         if !world.is_free(position(&start)) {
@@ -245,7 +263,10 @@ impl Simulation {
                 start.translation.y
             );
         }
-        let sim = SimContext { world, body: SharedBody::new(start, 0.0) };
+        let sim = SimContext {
+            world,
+            body: SharedBody::new(start, 0.0),
+        };
         let mut walker_cfg = cfg.walker.clone();
         walker_cfg.seed = walker_cfg.seed.wrapping_add(args.seed);
         let walker = Walker::new(sim.world.clone(), sim.body.clone(), walker_cfg);
@@ -256,7 +277,9 @@ impl Simulation {
                 c.blackouts.push(b);
             }
         }
-        let localizer = loc_cfg.open(Some(&sim)).context("cannot start the localizer")?;
+        let localizer = loc_cfg
+            .open(Some(&sim))
+            .context("cannot start the localizer")?;
         let dialog = Dialog::new(building.destinations.clone(), cfg.dialog.clone());
         Ok(Simulation {
             graph,
@@ -285,7 +308,11 @@ impl Simulation {
     }
 
     fn note(&mut self, speaker: Speaker, text: String, live: bool) {
-        let line = Line { t_s: self.now_s, speaker, text };
+        let line = Line {
+            t_s: self.now_s,
+            speaker,
+            text,
+        };
         if live {
             println!("{line}");
         }
@@ -299,8 +326,12 @@ impl Simulation {
             match action {
                 Action::Say(prompt) => {
                     let text = self.dialog.phraser().say(&prompt);
-                    let fresh = self.last_pose_stamp_s.is_some_and(|s| self.now_s - s <= self.stale_after_s);
-                    self.outcome.prompts.push((self.now_s, prompt.clone(), fresh));
+                    let fresh = self
+                        .last_pose_stamp_s
+                        .is_some_and(|s| self.now_s - s <= self.stale_after_s);
+                    self.outcome
+                        .prompts
+                        .push((self.now_s, prompt.clone(), fresh));
                     self.note(Speaker::System, text, live);
                     if let Some(m) = prompt.motion() {
                         self.walker.command(walker_command(m), self.now_s);
@@ -321,7 +352,10 @@ impl Simulation {
                     queue.extend(self.dialog.handle(Event::Route(result)));
                 }
                 Action::PointTurret(request) => {
-                    tracing::info!(?request, "turret request (the sim localizer needs no turret)");
+                    tracing::info!(
+                        ?request,
+                        "turret request (the sim localizer needs no turret)"
+                    );
                 }
                 Action::Finished => {}
             }
@@ -339,8 +373,14 @@ impl Simulation {
             };
             match self.planner.plan(start, dest.goal()) {
                 Ok(route) => {
-                    if best.as_ref().is_none_or(|b| route.length_m < b.route.length_m) {
-                        best = Some(PlannedRoute { destination_id: id.clone(), route });
+                    if best
+                        .as_ref()
+                        .is_none_or(|b| route.length_m < b.route.length_m)
+                    {
+                        best = Some(PlannedRoute {
+                            destination_id: id.clone(),
+                            route,
+                        });
                     }
                 }
                 Err(e) => {
@@ -356,7 +396,11 @@ impl Simulation {
         self.now_s += DT_S;
         self.walker.step(DT_S, self.now_s);
         let mut actions = Vec::new();
-        match self.localizer.poll(self.now_s).context("the localizer failed")? {
+        match self
+            .localizer
+            .poll(self.now_s)
+            .context("the localizer failed")?
+        {
             Some(est) => {
                 if !self.tracking {
                     self.tracking = true;
@@ -366,7 +410,9 @@ impl Simulation {
                 actions.extend(self.dialog.handle(Event::Pose(est)));
             }
             None => {
-                if self.tracking && matches!(self.localizer.status(), LocalizerStatus::Searching { .. }) {
+                if self.tracking
+                    && matches!(self.localizer.status(), LocalizerStatus::Searching { .. })
+                {
                     self.tracking = false;
                     self.note(Speaker::Note, "no marker in view".to_string(), live);
                     actions.extend(self.dialog.handle(Event::PoseLost));
@@ -376,7 +422,10 @@ impl Simulation {
         self.execute(actions, wearer, live);
         for text in wearer.poll(self.now_s) {
             self.note(Speaker::Wearer, text.clone(), live);
-            let actions = self.dialog.handle(Event::Heard { text, confidence: 1.0 });
+            let actions = self.dialog.handle(Event::Heard {
+                text,
+                confidence: 1.0,
+            });
             self.execute(actions, wearer, live);
         }
         let actions = self.dialog.handle(Event::Tick(self.now_s));
@@ -386,7 +435,10 @@ impl Simulation {
 
     fn finish(mut self) -> (Outcome, SimBuilding, PathGraph) {
         let track: Vec<Pose2> = self.walker.track().iter().map(|p| p.pose).collect();
-        self.outcome.walked_m = track.windows(2).map(|w| (position(&w[1]) - position(&w[0])).norm()).sum();
+        self.outcome.walked_m = track
+            .windows(2)
+            .map(|w| (position(&w[1]) - position(&w[0])).norm())
+            .sum();
         self.outcome.bumps = self.walker.bumps();
         self.outcome.duration_s = self.now_s;
         let here: Point2<f64> = position(&self.walker.pose());
@@ -416,7 +468,9 @@ fn parse_start(s: &str) -> anyhow::Result<Pose2> {
         bail!("--start is X,Y,HEADING in metres and degrees, got `{s}`");
     };
     let num = |v: &str| -> anyhow::Result<f64> {
-        let n: f64 = v.parse().with_context(|| format!("`{v}` in --start `{s}` is not a number"))?;
+        let n: f64 = v
+            .parse()
+            .with_context(|| format!("`{v}` in --start `{s}` is not a number"))?;
         if !n.is_finite() {
             bail!("`{v}` in --start `{s}` is not a finite number");
         }
@@ -429,9 +483,17 @@ fn parse_blackout(s: &str) -> anyhow::Result<Option<Blackout>> {
     if s.eq_ignore_ascii_case("none") || s.is_empty() {
         return Ok(None);
     }
-    let (a, b) = s.split_once(':').with_context(|| format!("--blackout is START:END in seconds or `none`, got `{s}`"))?;
-    let start_s: f64 = a.trim().parse().with_context(|| format!("--blackout start `{a}` is not a number"))?;
-    let end_s: f64 = b.trim().parse().with_context(|| format!("--blackout end `{b}` is not a number"))?;
+    let (a, b) = s
+        .split_once(':')
+        .with_context(|| format!("--blackout is START:END in seconds or `none`, got `{s}`"))?;
+    let start_s: f64 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("--blackout start `{a}` is not a number"))?;
+    let end_s: f64 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("--blackout end `{b}` is not a number"))?;
     if !(start_s.is_finite() && end_s.is_finite() && start_s < end_s) {
         bail!("--blackout needs START < END, got `{s}`");
     }
@@ -439,7 +501,10 @@ fn parse_blackout(s: &str) -> anyhow::Result<Option<Blackout>> {
 }
 
 /// Runs a scripted demo to its end without printing; used by `run` and by tests.
-pub fn simulate(cfg: &Config, args: &DemoArgs) -> anyhow::Result<(Outcome, SimBuilding, PathGraph)> {
+pub fn simulate(
+    cfg: &Config,
+    args: &DemoArgs,
+) -> anyhow::Result<(Outcome, SimBuilding, PathGraph)> {
     let script: Vec<String> = if args.say.is_empty() {
         DEFAULT_SCRIPT.iter().map(|s| s.to_string()).collect()
     } else {
@@ -457,7 +522,8 @@ pub fn simulate(cfg: &Config, args: &DemoArgs) -> anyhow::Result<(Outcome, SimBu
 
 /// Runs `waymark demo`.
 pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
     let (outcome, building, graph) = if args.interactive {
         interactive(cfg, args)?
     } else {
@@ -466,11 +532,18 @@ pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
         for line in &r.0.transcript {
             println!("{line}");
         }
-        tracing::info!(wall_ms = started.elapsed().as_millis() as u64, "simulation finished");
+        tracing::info!(
+            wall_ms = started.elapsed().as_millis() as u64,
+            "simulation finished"
+        );
         r
     };
 
-    let transcript: String = outcome.transcript.iter().map(|l| format!("{l}\n")).collect();
+    let transcript: String = outcome
+        .transcript
+        .iter()
+        .map(|l| format!("{l}\n"))
+        .collect();
     crate::plan::write_atomic(&args.out.join("transcript.txt"), transcript.as_bytes())?;
     let mut canvas = Canvas::of_grid(&building.grid, 1400);
     canvas.graph(&graph);
@@ -496,9 +569,19 @@ pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
             outcome.bumps,
             if outcome.bumps == 1 { "" } else { "s" }
         ),
-        _ => println!("did not arrive within {:.0} s of simulated time", outcome.duration_s),
+        _ if args.interactive => {
+            println!("ended after {:.0} s of simulated time", outcome.duration_s)
+        }
+        _ => println!(
+            "did not arrive within {:.0} s of simulated time",
+            outcome.duration_s
+        ),
     }
-    println!("wrote {} and {}", png.display(), args.out.join("transcript.txt").display());
+    println!(
+        "wrote {} and {}",
+        png.display(),
+        args.out.join("transcript.txt").display()
+    );
     if !outcome.arrived && !args.interactive {
         bail!("the simulated walk did not reach its destination");
     }
@@ -521,7 +604,9 @@ fn interactive(cfg: &Config, args: &DemoArgs) -> anyhow::Result<(Outcome, SimBui
             }
         })
         .context("cannot start the input thread")?;
-    println!("You are the wearer. Type what you say (e.g. \"take me to room 104\"), `quit` to end.");
+    println!(
+        "You are the wearer. Type what you say (e.g. \"take me to room 104\"), `quit` to end."
+    );
     let mut wearer = Wearer::Typed { rx, closed: false };
     let mut sim = Simulation::new(cfg, args)?;
     let actions = sim.dialog.handle(Event::Start);

@@ -45,7 +45,7 @@ enum Command {
     ///
     /// Computes the clearance map (exact Euclidean distance transform), the Voronoi
     /// skeleton of free space and the path graph; writes graph.json, a bundle
-    /// (<name>.waymark.json) and plan.png into --out.
+    /// (`NAME.waymark.json`) and plan.png into --out.
     Plan(plan::PlanArgs),
 }
 
@@ -74,5 +74,8 @@ fn init_logging(verbose: u8) {
     };
     let filter = tracing_subscriber::EnvFilter::try_from_env("WAYMARK_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
 }

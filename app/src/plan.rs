@@ -22,7 +22,7 @@ use crate::render::Canvas;
 pub struct PlanArgs {
     /// The ROS map_server YAML file (its `image:` PGM is read from beside it).
     pub map: PathBuf,
-    /// Where to write graph.json, plan.png and the bundle. Default: ./plan-<map name>.
+    /// Where to write graph.json, plan.png and the bundle. Default: `./plan-NAME` after the map.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Do not show a progress bar.
@@ -41,7 +41,11 @@ pub struct PlanSummary {
 }
 
 /// Computes clearance, skeleton and graph of a grid, timing each stage.
-pub fn prepare(grid: OccupancyGrid, cfg: &Config, progress: &indicatif::ProgressBar) -> PlanSummary {
+pub fn prepare(
+    grid: OccupancyGrid,
+    cfg: &Config,
+    progress: &indicatif::ProgressBar,
+) -> PlanSummary {
     let mut timings = Vec::new();
     progress.set_message("distance transform");
     let t = Instant::now();
@@ -60,7 +64,11 @@ pub fn prepare(grid: OccupancyGrid, cfg: &Config, progress: &indicatif::Progress
     let graph = skeleton::build_graph(&grid, &clearance, &mask, &cfg.skeleton);
     timings.push(("graph", t.elapsed()));
     progress.inc(1);
-    PlanSummary { grid, graph, timings }
+    PlanSummary {
+        grid,
+        graph,
+        timings,
+    }
 }
 
 /// Runs `waymark plan`.
@@ -76,13 +84,21 @@ pub fn run(cfg: &Config, args: &PlanArgs) -> anyhow::Result<()> {
         args.map
             .canonicalize()
             .ok()
-            .and_then(|p| p.parent().and_then(|d| d.file_name()).and_then(|s| s.to_str()).map(str::to_string))
+            .and_then(|p| {
+                p.parent()
+                    .and_then(|d| d.file_name())
+                    .and_then(|s| s.to_str())
+                    .map(str::to_string)
+            })
             .unwrap_or(stem)
     } else {
         stem
     };
     let name = sanitize(&name);
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("plan-{name}")));
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("plan-{name}")));
 
     let progress = if args.quiet {
         indicatif::ProgressBar::hidden()
@@ -107,7 +123,8 @@ pub fn run(cfg: &Config, args: &PlanArgs) -> anyhow::Result<()> {
 
     progress.set_message("writing outputs");
     let t = Instant::now();
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create output folder {}", out.display()))?;
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("cannot create output folder {}", out.display()))?;
     write_outputs(&summary, &name, &args.map, &out)?;
     summary.timings.push(("write outputs", t.elapsed()));
     progress.finish_and_clear();
@@ -117,7 +134,8 @@ pub fn run(cfg: &Config, args: &PlanArgs) -> anyhow::Result<()> {
 }
 
 fn write_outputs(s: &PlanSummary, name: &str, source: &Path, out: &Path) -> anyhow::Result<()> {
-    let graph_json = serde_json::to_vec_pretty(&s.graph).context("cannot serialise the path graph")?;
+    let graph_json =
+        serde_json::to_vec_pretty(&s.graph).context("cannot serialise the path graph")?;
     write_atomic(&out.join("graph.json"), &graph_json)?;
 
     let mut canvas = Canvas::of_grid(&s.grid, 1200);
@@ -170,7 +188,11 @@ fn print_summary(s: &PlanSummary, out: &Path) {
         let sizes = g.component_sizes();
         println!(
             "           component sizes (nodes): {}",
-            sizes.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+            sizes
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     for (stage, d) in &s.timings {
@@ -199,7 +221,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 fn sanitize(name: &str) -> String {
     let s: String = name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
         .collect();
     if s.is_empty() { "map".to_string() } else { s }
 }

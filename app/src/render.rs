@@ -72,7 +72,13 @@ impl<'g> Canvas<'g> {
                 }
             }
         }
-        Self { grid, scale, width, height, pixels }
+        Self {
+            grid,
+            scale,
+            width,
+            height,
+            pixels,
+        }
     }
 
     /// Picture coordinates (pixels, y down) of a world point.
@@ -172,7 +178,8 @@ impl<'g> Canvas<'g> {
         let tmp = path.with_extension("png.tmp");
         let write = || -> anyhow::Result<()> {
             let file = std::fs::File::create(&tmp)?;
-            let mut enc = png::Encoder::new(BufWriter::new(file), self.width as u32, self.height as u32);
+            let mut enc =
+                png::Encoder::new(BufWriter::new(file), self.width as u32, self.height as u32);
             enc.set_color(png::ColorType::Rgb);
             enc.set_depth(png::BitDepth::Eight);
             let mut writer = enc.write_header()?;
@@ -181,7 +188,8 @@ impl<'g> Canvas<'g> {
             Ok(())
         };
         write().with_context(|| format!("cannot write picture {}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("cannot write picture {}", path.display()))?;
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("cannot write picture {}", path.display()))?;
         Ok(())
     }
 

@@ -80,6 +80,35 @@ fn bench_planner(c: &mut Criterion) {
             bench.iter(|| planner.plan(black_box(a), black_box(b)))
         });
     }
+    // The cost of the parts: without alternative graph paths, and with one round of
+    // simplification only.
+    let variants = [
+        (
+            "no_alternatives",
+            PlannerConfig {
+                alternatives: 0,
+                ..PlannerConfig::default()
+            },
+        ),
+        (
+            "one_round",
+            PlannerConfig {
+                simplify_rounds: 1,
+                ..PlannerConfig::default()
+            },
+        ),
+    ];
+    for (name, config) in variants {
+        let p = Planner::with_config(&grid, &graph, Some(&clear), config);
+        if let Some(&(a, b)) = pairs.first() {
+            if let Ok(r) = p.plan(a, b) {
+                eprintln!("{name}: {:.1} m route", r.length_m);
+            }
+            group.bench_function(format!("plan_21000m2_diagonal_0_{name}"), |bench| {
+                bench.iter(|| p.plan(black_box(a), black_box(b)))
+            });
+        }
+    }
     group.sample_size(10);
     group.bench_function("new_21000m2", |bench| {
         bench.iter(|| {

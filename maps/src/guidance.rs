@@ -220,20 +220,16 @@ impl Guide {
         let target = wps[self.next];
         let aim = self.aim_point(p, wps[self.next - 1], target);
         let leg = leg(pose, target, None);
-        let aim_err = crate::angle::difference(
-            (aim - p).y.atan2((aim - p).x),
-            heading(pose),
-        );
+        let aim_err = crate::angle::difference((aim - p).y.atan2((aim - p).x), heading(pose));
         let err = aim_err.abs();
         let h = heading(pose);
-        if self.rotating {
-            if let (Some(t), Some(track)) = (stamp_s, self.turn.as_mut()) {
-                if t > track.last_s {
-                    track.turned_rad += crate::angle::difference(h, track.last_heading_rad);
-                    track.last_s = t;
-                    track.last_heading_rad = h;
-                }
-            }
+        if self.rotating
+            && let (Some(t), Some(track)) = (stamp_s, self.turn.as_mut())
+            && t > track.last_s
+        {
+            track.turned_rad += crate::angle::difference(h, track.last_heading_rad);
+            track.last_s = t;
+            track.last_heading_rad = h;
         }
         let must_turn = if self.rotating {
             // Anticipate the stop when the wearer is turning towards the target.
@@ -241,13 +237,20 @@ impl Guide {
                 .turn
                 .and_then(|t| t.rate_rad_s())
                 .filter(|rate| rate.signum() == aim_err.signum())
-                .map_or(0.0, |rate| (rate.abs() * self.config.stop_anticipation_s).min(MAX_ANTICIPATION_RAD));
+                .map_or(0.0, |rate| {
+                    (rate.abs() * self.config.stop_anticipation_s).min(MAX_ANTICIPATION_RAD)
+                });
             err > self.config.turn_done_rad + early
         } else {
             err > self.config.heading_tolerance_rad
         };
         if must_turn && (!self.rotating || self.turn.is_none()) {
-            self.turn = stamp_s.map(|t| TurnTrack { start_s: t, last_s: t, last_heading_rad: h, turned_rad: 0.0 });
+            self.turn = stamp_s.map(|t| TurnTrack {
+                start_s: t,
+                last_s: t,
+                last_heading_rad: h,
+                turned_rad: 0.0,
+            });
         }
         if !must_turn {
             self.turn = None;
@@ -277,7 +280,11 @@ impl Guide {
         }
         let aim = prev + seg * (at / len);
         // Close to the target, or when the projection lies behind, aim at the target.
-        if (target - p).norm() <= self.config.lookahead_m { target } else { aim }
+        if (target - p).norm() <= self.config.lookahead_m {
+            target
+        } else {
+            aim
+        }
     }
 
     /// Distance from a point to the rest of the route (from the previous waypoint on), metres.
@@ -308,7 +315,7 @@ impl Guide {
 }
 
 /// Stops are never anticipated by more than this (radians, 30°).
-const MAX_ANTICIPATION_RAD: f64 = 0.5236;
+const MAX_ANTICIPATION_RAD: f64 = std::f64::consts::FRAC_PI_6;
 
 /// Distance from `p` to the segment `a–b`.
 pub fn distance_to_segment(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
@@ -381,7 +388,10 @@ mod tests {
     #[test]
     fn stop_is_anticipated_from_the_measured_turn_rate() {
         let route = Route::through(vec![Point2::new(0.0, 0.0), Point2::new(0.0, 10.0)]);
-        let cfg = GuidanceConfig { lookahead_m: 0.0, ..GuidanceConfig::default() };
+        let cfg = GuidanceConfig {
+            lookahead_m: 0.0,
+            ..GuidanceConfig::default()
+        };
         // Facing east, the target is north: turn left at 45°/s, one pose every 0.1 s.
         let mut g = Guide::new(route.clone(), cfg);
         let rate = 45f64.to_radians();
@@ -389,7 +399,10 @@ mod tests {
         for i in 0..40 {
             let t = i as f64 * 0.1;
             let h = rate * t;
-            if !matches!(g.update_at(&pose2(0.0, 0.0, h), t), Instruction::Rotate { .. }) {
+            if !matches!(
+                g.update_at(&pose2(0.0, 0.0, h), t),
+                Instruction::Rotate { .. }
+            ) {
                 stop_at = Some(h);
                 break;
             }
@@ -397,7 +410,11 @@ mod tests {
         // Without anticipation "Stop." comes within 10° of the target; with a measured
         // 45°/s and 0.5 s anticipation it comes about 22° earlier.
         let remaining = FRAC_PI_2 - stop_at.unwrap();
-        assert!(remaining > 25f64.to_radians() && remaining < 36f64.to_radians(), "{}", remaining.to_degrees());
+        assert!(
+            remaining > 25f64.to_radians() && remaining < 36f64.to_radians(),
+            "{}",
+            remaining.to_degrees()
+        );
         // Untimed updates do not anticipate.
         let mut g = Guide::new(route, cfg);
         let mut stop_at = None;

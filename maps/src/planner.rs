@@ -12,23 +12,29 @@
 //! 2. returns the straight line when it is free and clear (see *clearance* below);
 //! 3. snaps each end to the nearest point of an edge polyline (not just a node: the edge
 //!    is split virtually there) that can be reached in a straight free line, searching
-//!    candidates by increasing distance up to [`PlannerConfig::snap_radius_m`], else
-//!    [`PlanError::NoGraphNearby`];
-//! 4. runs A* (Euclidean heuristic) over the graph plus the two virtual snap nodes; start
-//!    and goal on the same edge may also go directly along it. Ends in different
-//!    connected parts give [`PlanError::Unreachable`]. The cost of an edge is its length,
-//!    times `1 + narrow_penalty` when its minimum clearance is below
+//!    candidates by increasing distance (bucket index) up to
+//!    [`PlannerConfig::snap_radius_m`], else [`PlanError::NoGraphNearby`]. Up to three
+//!    more snap points on other edges, at most 2 m farther and with a clear leg, are kept
+//!    too, so that a route does not walk past its goal to a graph point behind it;
+//! 4. runs A* (Euclidean heuristic) from the start over one of its snap points, the graph
+//!    and one of the goal's snap points to the goal (the snap legs count); start and goal
+//!    on the same edge may also go directly along it. Ends in different connected parts
+//!    give [`PlanError::Unreachable`]. The cost of an edge is its length, times
+//!    `1 + narrow_penalty` when its minimum clearance is below
 //!    [`PlannerConfig::narrow_clearance_m`] (a mild preference for wide corridors);
-//! 5. joins start, snapped start, the edge polylines, snapped goal and goal, and simplifies:
-//!    string pulling replaces runs of waypoints by straight segments, corner tightening
-//!    pulls each turn towards the inner side of its corner, and waypoints with a turn
-//!    below [`PlannerConfig::min_turn_rad`] (or a leg shorter than
-//!    [`PlannerConfig::min_leg_m`]) are merged;
+//! 5. simplifies the dense path (start, snap point, edge polylines, snap point, goal):
+//!    string pulling, from the start forwards and from the goal backwards (the shorter
+//!    result wins), replaces runs of waypoints by straight clear segments; waypoints with
+//!    a turn below [`PlannerConfig::min_turn_rad`] (or a leg shorter than
+//!    [`PlannerConfig::min_leg_m`]) are merged; corner tightening pulls each turn towards
+//!    the inner side of its corner;
 //! 6. repeats 4–5 for [`PlannerConfig::alternatives`] more graph paths, found by
 //!    multiplying the cost of the edges already used by
-//!    [`PlannerConfig::alternative_penalty`], and returns the shortest simplified route:
+//!    [`PlannerConfig::alternative_penalty`], and keeps the shortest simplified route:
 //!    the shortest graph path is not always the shortest walk once straightened (in a wide
-//!    room the skeleton runs far from the corner a walker cuts).
+//!    room the skeleton runs far from the corner a walker cuts);
+//! 7. refines the winner with further rounds of step 5 on its legs, subdivided, so that
+//!    turn points can leave the skeleton ([`PlannerConfig::simplify_rounds`]).
 //!
 //! **Clearance.** A shortcut segment must cross only free cells (as
 //! [`OccupancyGrid::line_is_free`]) and keep, at every cell, a clearance of at least
@@ -37,6 +43,12 @@
 //! replaces) and `c_ends` = `min(c_a + s·d_a, c_b + s·d_b)` lets a segment start or end near
 //! a wall (where the wearer stands) as long as it leaves it with slope `s` =
 //! [`PlannerConfig::leave_wall_slope`]; half a cell of tolerance absorbs discretisation.
+//! A shortcut never has to be clearer than the path it replaces *near each of its cells*:
+//! the requirement is capped by the clearance of the nearest cell that path walks through
+//! (less one cell), so a shortcut along the same corridor centre is always accepted, even
+//! where the corridor is narrower than `2 · shortcut_clearance_m` and the slope term would
+//! ask for more than the corridor has. Later rounds (step 7) still compare with the cells of
+//! the graph path, so the tolerances do not add up.
 //!
 //! **Guarantee.** Every segment of a returned route crosses only free cells, walked in the
 //! direction of the route (the cell walk of a segment through an exact cell corner depends
@@ -96,6 +108,9 @@ pub struct PlannerConfig {
     pub alternatives: usize,
     /// Cost factor applied to the edges of each path found, to find the next alternative.
     pub alternative_penalty: f64,
+    /// Most rounds of simplification; each round after the first runs on the previous
+    /// result with its legs subdivided, so turn points can move off the skeleton.
+    pub simplify_rounds: usize,
 }
 
 impl Default for PlannerConfig {
@@ -105,12 +120,13 @@ impl Default for PlannerConfig {
             free_search_radius_m: 0.5,
             min_turn_rad: 10f64.to_radians(),
             min_leg_m: 0.1,
-            shortcut_clearance_m: 0.3,
+            shortcut_clearance_m: 0.6,
             leave_wall_slope: 0.5,
             narrow_clearance_m: 0.3,
             narrow_penalty: 0.25,
             alternatives: 3,
             alternative_penalty: 1.5,
+            simplify_rounds: 2,
         }
     }
 }
@@ -275,6 +291,46 @@ struct Waypoint {
     moved: bool,
 }
 
+/// The cells a path being simplified passes through, in walking order, with their
+/// clearance: what a shortcut is compared with (see *clearance* in the module docs).
+#[derive(Clone, Debug, Default)]
+struct Profile {
+    /// Cell and its clearance (metres), consecutive duplicates removed.
+    cells: Vec<(Cell, f64)>,
+    /// For every point of the path, the index in `cells` of the cell holding it.
+    anchor: Vec<usize>,
+}
+
+impl Profile {
+    /// This profile with anchors for another path that runs along it (the same ends): the
+    /// nearest cell of every point, searched forwards.
+    fn anchored(&self, grid: &OccupancyGrid, path: &[Point2<f64>]) -> Profile {
+        let mut anchor = Vec::with_capacity(path.len());
+        let mut cursor = 0;
+        for (k, &p) in path.iter().enumerate() {
+            if k + 1 == path.len() {
+                cursor = self.cells.len().saturating_sub(1);
+            } else if k > 0
+                && !self.cells.is_empty()
+                && let Some(c) = grid.cell_at(p)
+            {
+                cursor = nearest_cell(&self.cells, cursor, c);
+            }
+            anchor.push(cursor);
+        }
+        Profile {
+            cells: self.cells.clone(),
+            anchor,
+        }
+    }
+
+    /// The cells of the part of the path from point `i` to point `j` (`i ≤ j`).
+    fn between(&self, i: usize, j: usize) -> &[(Cell, f64)] {
+        let (lo, hi) = (self.anchor[i], self.anchor[j]);
+        self.cells.get(lo..=hi).unwrap_or(&[])
+    }
+}
+
 /// Where an end of the route joins the graph: a point on an edge polyline.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Snap {
@@ -367,26 +423,30 @@ impl Planner {
         clearance: Option<&ClearanceMap>,
         config: PlannerConfig,
     ) -> Planner {
-        let clearance_m = match clearance {
-            Some(c) if c.width == grid.width && c.height == grid.height => grid
-                .data
-                .iter()
-                .zip(&c.dist_m)
-                .map(|(&v, &d)| {
-                    if crate::grid::is_free_value(v) {
-                        d
-                    } else {
-                        0.0
-                    }
-                })
-                .collect(),
+        let computed;
+        let dist_m: &[f32] = match clearance {
+            Some(c) if c.width == grid.width && c.height == grid.height => &c.dist_m,
             other => {
                 if other.is_some() {
                     tracing::warn!("clearance map size differs from the grid; computing clearance");
                 }
-                crate::edt::clearance_map(grid).dist_m
+                computed = crate::edt::clearance_map(grid).dist_m;
+                &computed
             }
         };
+        // Positive exactly on free cells: segment checks read only this array.
+        let clearance_m: Vec<f32> = grid
+            .data
+            .iter()
+            .zip(dist_m)
+            .map(|(&v, &d)| {
+                if crate::grid::is_free_value(v) && d > 0.0 {
+                    d
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let nodes: Vec<Point2<f64>> = graph.nodes.iter().map(|n| n.position).collect();
         let mut edges = Vec::with_capacity(graph.edges.len());
         let mut rejected_edges = 0;
@@ -516,7 +576,7 @@ impl Planner {
         let start = self.free_point(start, Endpoint::Start)?;
         let goal = self.free_point(goal, Endpoint::Goal)?;
         let (cs, cg) = (self.clearance_at(start), self.clearance_at(goal));
-        if self.segment_clear(start, goal, cs, cg, f64::INFINITY) {
+        if self.segment_clear(start, goal, cs, cg, f64::INFINITY, None) {
             return Ok(Route::through(vec![start, goal]));
         }
         if self.edges.is_empty() {
@@ -530,7 +590,7 @@ impl Planner {
         // shortest straightened route wins.
         let mut penalty = vec![1.0; self.edges.len()];
         let mut used = Vec::new();
-        let mut best: Option<(f64, Vec<Point2<f64>>)> = None;
+        let mut best: Option<(f64, Vec<Point2<f64>>, Profile)> = None;
         let straight_m = (goal - start).norm();
         for k in 0..=self.config.alternatives {
             used.clear();
@@ -539,21 +599,24 @@ impl Planner {
                 Err(e) if k == 0 => return Err(e),
                 Err(_) => break,
             };
-            let waypoints = self.simplify(dense);
+            // One round of simplification per alternative; more only for the winner.
+            let profile = self.profile(&dense);
+            let waypoints = self.simplify_round(&dense, &profile);
             let length_m = crate::graph::polyline_length(&waypoints);
-            if best.as_ref().is_none_or(|(b, _)| length_m < *b) {
-                best = Some((length_m, waypoints));
+            if best.as_ref().is_none_or(|(b, ..)| length_m < *b) {
+                best = Some((length_m, waypoints, profile));
             }
-            if used.is_empty() || best.as_ref().is_some_and(|(b, _)| *b <= straight_m * 1.01) {
+            if used.is_empty() || best.as_ref().is_some_and(|(b, ..)| *b <= straight_m * 1.01) {
                 break;
             }
             for &e in &used {
                 penalty[e] *= self.config.alternative_penalty.max(1.0);
             }
         }
-        let Some((_, waypoints)) = best else {
+        let Some((_, waypoints, profile)) = best else {
             return Err(PlanError::Unreachable);
         };
+        let waypoints = self.refine(waypoints, &profile);
         debug_assert!(
             waypoints
                 .windows(2)
@@ -707,8 +770,8 @@ impl Planner {
             && (!clear || {
                 let (cq, cp) = (self.clearance_at(q), self.clearance_at(p));
                 match which {
-                    Endpoint::Start => self.segment_clear(q, p, cq, cp, f64::INFINITY),
-                    Endpoint::Goal => self.segment_clear(p, q, cp, cq, f64::INFINITY),
+                    Endpoint::Start => self.segment_clear(q, p, cq, cp, f64::INFINITY, None),
+                    Endpoint::Goal => self.segment_clear(p, q, cp, cq, f64::INFINITY, None),
                 }
             });
         ok.then(|| Snap {
@@ -900,51 +963,60 @@ impl Planner {
         Ok(dense)
     }
 
-    /// Simplification of the dense path (see the module docs), in two rounds: the second
-    /// runs again on the first result with every leg subdivided, so that turn points can
-    /// also be chosen off the skeleton (on the legs of the first round). The shorter wins.
-    fn simplify(&self, dense: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
-        if dense.len() <= 2 {
-            return dense;
-        }
-        let first = self.simplify_round(&dense);
-        if first.len() <= 2 {
-            return first;
-        }
-        // Subdivide every leg of the first round. Sub-legs lie on checked legs; they are
-        // walked again so that they count as original legs of the second round.
-        let spacing = (4.0 * self.grid.resolution).max(0.2);
-        let mut fine = vec![first[0]];
-        for w in first.windows(2) {
-            let d = w[1] - w[0];
-            let m = ((d.norm() / spacing).ceil() as usize).clamp(1, 400);
-            let mut prev = w[0];
-            for k in 1..=m {
-                let q = if k == m {
-                    w[1]
-                } else {
-                    w[0] + d * (k as f64 / m as f64)
-                };
-                if !self.grid.line_is_free(prev, q) {
-                    return first;
+    /// The rounds of simplification after the first (see the module docs), up to
+    /// [`PlannerConfig::simplify_rounds`] in all: each runs again on the last result with
+    /// every leg subdivided, so that turn points can also be chosen off the skeleton (on
+    /// the legs of the last round); it stops when a round gains less than 0.5 %. Shortcuts
+    /// are still compared with `graph_path`, the profile of the dense graph path (so that
+    /// tolerances do not add up over rounds).
+    fn refine(&self, first: Vec<Point2<f64>>, graph_path: &Profile) -> Vec<Point2<f64>> {
+        let mut best = first;
+        let mut best_m = crate::graph::polyline_length(&best);
+        for _ in 1..self.config.simplify_rounds.max(1) {
+            if best.len() <= 2 {
+                break;
+            }
+            // Subdivide every leg of the last round. Sub-legs lie on checked legs; they are
+            // walked again so that they count as original legs of the next round.
+            let spacing = (4.0 * self.grid.resolution).max(0.2);
+            let mut fine = vec![best[0]];
+            for w in best.windows(2) {
+                let d = w[1] - w[0];
+                let m = ((d.norm() / spacing).ceil() as usize).clamp(1, 400);
+                let mut prev = w[0];
+                for k in 1..=m {
+                    let q = if k == m {
+                        w[1]
+                    } else {
+                        w[0] + d * (k as f64 / m as f64)
+                    };
+                    if !self.grid.line_is_free(prev, q) {
+                        return best;
+                    }
+                    fine.push(q);
+                    prev = q;
                 }
-                fine.push(q);
-                prev = q;
+            }
+            let next = self.simplify_round(&fine, &graph_path.anchored(&self.grid, &fine));
+            let next_m = crate::graph::polyline_length(&next);
+            if next_m >= best_m - 1e-3 {
+                break;
+            }
+            let converged = next_m > best_m * 0.995;
+            best = next;
+            best_m = next_m;
+            if converged {
+                break;
             }
         }
-        let second = self.simplify_round(&fine);
-        if crate::graph::polyline_length(&second) < crate::graph::polyline_length(&first) {
-            second
-        } else {
-            first
-        }
+        best
     }
 
     /// One round of simplification: string pulling, merging, corner tightening, merging.
     /// Consecutive points of `dense` must be joined by free segments.
-    fn simplify_round(&self, dense: &[Point2<f64>]) -> Vec<Point2<f64>> {
+    fn simplify_round(&self, dense: &[Point2<f64>], profile: &Profile) -> Vec<Point2<f64>> {
         let n = dense.len();
-        if n <= 2 {
+        if n <= 2 || profile.anchor.len() != n {
             return dense.to_vec();
         }
         let clear: Vec<f64> = dense.iter().map(|&p| self.clearance_at(p)).collect();
@@ -956,7 +1028,8 @@ impl Planner {
                 .iter()
                 .copied()
                 .fold(f64::INFINITY, f64::min);
-            self.segment_clear(dense[i], dense[j], clear[i], clear[j], interior)
+            let replaced = Some(profile.between(i, j));
+            self.segment_clear(dense[i], dense[j], clear[i], clear[j], interior, replaced)
         };
         // String pulling, from the start forwards and from the goal backwards (visibility
         // along the path is not symmetric in the two directions); the shorter wins.
@@ -1020,9 +1093,9 @@ impl Planner {
                     moved: false,
                 })
                 .collect();
-            wps = self.merge(&clear, wps);
-            self.tighten(&clear, &mut wps);
-            wps = self.merge(&clear, wps);
+            wps = self.merge(&clear, profile, wps);
+            self.tighten(&clear, profile, &mut wps);
+            wps = self.merge(&clear, profile, wps);
             let pts: Vec<Point2<f64>> = wps.into_iter().map(|w| w.p).collect();
             let length_m = crate::graph::polyline_length(&pts);
             if best.as_ref().is_none_or(|(b, _)| length_m < *b) {
@@ -1034,7 +1107,7 @@ impl Planner {
 
     /// True when the leg between two waypoints is acceptable: an original leg of the dense
     /// path, or a segment that passes [`Planner::segment_clear`].
-    fn leg_ok(&self, clear: &[f64], a: &Waypoint, b: &Waypoint) -> bool {
+    fn leg_ok(&self, clear: &[f64], profile: &Profile, a: &Waypoint, b: &Waypoint) -> bool {
         if !a.moved && !b.moved && b.idx == a.idx + 1 {
             return true;
         }
@@ -1046,12 +1119,13 @@ impl Planner {
         } else {
             f64::INFINITY
         };
-        self.segment_clear(a.p, b.p, a.clear, b.clear, interior)
+        let replaced = Some(profile.between(a.idx, b.idx));
+        self.segment_clear(a.p, b.p, a.clear, b.clear, interior, replaced)
     }
 
     /// Drops waypoints where the route turns by less than `min_turn_rad` or that end a leg
     /// shorter than `min_leg_m`, when the merged leg is acceptable.
-    fn merge(&self, clear: &[f64], wps: Vec<Waypoint>) -> Vec<Waypoint> {
+    fn merge(&self, clear: &[f64], profile: &Profile, wps: Vec<Waypoint>) -> Vec<Waypoint> {
         if wps.len() <= 2 {
             return wps;
         }
@@ -1063,7 +1137,9 @@ impl Planner {
             let turn = turn_angle(b - a, c - b);
             let short =
                 (b - a).norm() < self.config.min_leg_m || (c - b).norm() < self.config.min_leg_m;
-            if (turn < self.config.min_turn_rad || short) && self.leg_ok(clear, &prev, &next) {
+            if (turn < self.config.min_turn_rad || short)
+                && self.leg_ok(clear, profile, &prev, &next)
+            {
                 continue;
             }
             out.push(cur);
@@ -1077,7 +1153,7 @@ impl Planner {
     /// point keeps `min(shortcut_clearance_m, its clearance on the path)`. The turn points
     /// of string pulling lie on the skeleton, in the middle of corridors; this pulls them
     /// to the inner side of the corner. A few passes, alternating in direction.
-    fn tighten(&self, clear: &[f64], wps: &mut [Waypoint]) {
+    fn tighten(&self, clear: &[f64], profile: &Profile, wps: &mut [Waypoint]) {
         let want = self.config.shortcut_clearance_m;
         let res = self.grid.resolution;
         let n = wps.len();
@@ -1112,7 +1188,8 @@ impl Planner {
                         moved: true,
                         ..b
                     };
-                    (self.leg_ok(clear, &a, &nb) && self.leg_ok(clear, &nb, &c)).then_some(nb)
+                    (self.leg_ok(clear, profile, &a, &nb) && self.leg_ok(clear, profile, &nb, &c))
+                        .then_some(nb)
                 };
                 // Bisection from the current point (s = 0, feasible) towards the line
                 // (s = 1, shortest).
@@ -1143,32 +1220,103 @@ impl Planner {
         }
     }
 
+    /// The clearance profile of a path whose consecutive points are joined by free
+    /// segments: every cell it walks through, in order.
+    fn profile(&self, path: &[Point2<f64>]) -> Profile {
+        let mut profile = Profile::default();
+        let push = |profile: &mut Profile, c: Cell| {
+            if profile.cells.last().is_none_or(|&(l, _)| l != c) {
+                let cl = f64::from(self.clearance_m[self.grid.index(c)]);
+                profile.cells.push((c, cl));
+            }
+        };
+        for (k, &p) in path.iter().enumerate() {
+            if k == 0 {
+                if let Some(c) = self.grid.cell_at(p) {
+                    push(&mut profile, c);
+                }
+            } else {
+                self.grid.cells_on_segment(path[k - 1], p, |c| {
+                    push(&mut profile, c);
+                    true
+                });
+            }
+            profile.anchor.push(profile.cells.len().saturating_sub(1));
+        }
+        profile
+    }
+
     /// True when the segment `a → b` crosses only free cells with enough clearance (see
     /// the module docs). `ca`, `cb`: clearance at the ends; `c_path`: smallest clearance of
-    /// the waypoints the segment replaces.
-    fn segment_clear(&self, a: Point2<f64>, b: Point2<f64>, ca: f64, cb: f64, c_path: f64) -> bool {
+    /// the waypoints the segment replaces; `replaced`: the cells of the path it replaces,
+    /// from `a` to `b` (none for a segment that replaces nothing).
+    fn segment_clear(
+        &self,
+        a: Point2<f64>,
+        b: Point2<f64>,
+        ca: f64,
+        cb: f64,
+        c_path: f64,
+        replaced: Option<&[(Cell, f64)]>,
+    ) -> bool {
         let want = self.config.shortcut_clearance_m;
         let slope = self.config.leave_wall_slope;
         let res = self.grid.resolution;
         let tol = 0.5 * res;
         let ga = self.grid.to_grid_coords(a);
         let gb = self.grid.to_grid_coords(b);
+        let replaced = replaced.filter(|r| !r.is_empty());
+        // Index in `replaced` of the cell nearest to the last cell checked; it only moves
+        // forwards, as both the segment and the replaced path run from `a` to `b`.
+        let mut cursor = 0usize;
         self.grid.cells_on_segment(a, b, |c| {
-            let i = self.grid.index(c);
-            if !crate::grid::is_free_value(self.grid.data[i]) {
-                return false;
-            }
-            let cl = f64::from(self.clearance_m[i]);
+            // Clearance is positive exactly on free cells (see `with_config`).
+            let cl = f64::from(self.clearance_m[self.grid.index(c)]);
             if cl >= want {
                 return true;
+            }
+            if cl <= 0.0 {
+                return false;
             }
             let centre = Vector2::new(c.0 as f64 + 0.5, c.1 as f64 + 0.5);
             let da = (centre - ga).norm() * res;
             let db = (centre - gb).norm() * res;
             let ends = (ca + slope * da).min(cb + slope * db);
-            cl >= want.min(ends.max(c_path)) - tol
+            let mut need = want.min(ends.max(c_path)) - tol;
+            if let Some(r) = replaced {
+                // Never more than the replaced path has near this cell, within a cell.
+                cursor = nearest_cell(r, cursor, c);
+                need = need.min(r[cursor].1 - res);
+            }
+            // Clearances are `f32`: allow for their rounding.
+            cl >= need - 1e-5
         })
     }
+}
+
+/// The index of the cell of `cells` nearest to `c`, searching forwards from `cursor` over
+/// about twice the distance to the cursor's cell: the nearest cell of a path that runs
+/// roughly along the segment being checked. `cells` must not be empty.
+fn nearest_cell(cells: &[(Cell, f64)], cursor: usize, c: Cell) -> usize {
+    let d2 = |q: Cell| {
+        let dx = q.0 as f64 - c.0 as f64;
+        let dy = q.1 as f64 - c.1 as f64;
+        dx * dx + dy * dy
+    };
+    let start = cursor.min(cells.len().saturating_sub(1));
+    let mut best = start;
+    let mut best_d2 = d2(cells[start].0);
+    // Consecutive cells are neighbours, so a cell `k` steps ahead is at most `k` cells
+    // farther along the path.
+    let reach = (2.0 * best_d2.sqrt() + 2.0).ceil() as usize;
+    for (k, &(q, _)) in cells.iter().enumerate().skip(start + 1).take(reach) {
+        let d = d2(q);
+        if d < best_d2 {
+            best = k;
+            best_d2 = d;
+        }
+    }
+    best
 }
 
 /// Absolute turn from direction `u` to direction `v`, radians in `[0, π]` (0 when either
@@ -1627,6 +1775,30 @@ mod tests {
             planner.plan(p(1.0, 1.0), p(2.0, 7.0)),
             Err(PlanError::EmptyGraph)
         );
+    }
+
+    #[test]
+    fn edges_through_a_cell_corner_are_walked_only_where_free() {
+        // A diagonal step between cell centres passes exactly through a cell corner; the
+        // cell walk then depends on the direction (here: forward touches the occupied
+        // cell (0, 1), backward the free cell (1, 0)).
+        let mut grid = OccupancyGrid::new(3, 3, 1.0, [0.0, 0.0], OCCUPIED);
+        for c in [(0, 0), (1, 0), (1, 1)] {
+            grid.set(c, FREE);
+        }
+        let (a, b) = (p(0.5, 0.5), p(1.5, 1.5));
+        assert!(!grid.line_is_free(a, b));
+        assert!(grid.line_is_free(b, a));
+        let g = graph(&[[0.5, 0.5], [1.5, 1.5]], vec![(0, 1, vec![a, b])]);
+        let planner = Planner::new(&grid, &g);
+        assert_eq!(planner.rejected_edges(), 0);
+        assert!(!planner.edges[0].forward_ok);
+        assert!(planner.edges[0].backward_ok);
+        let r = planner.plan(b, a).unwrap();
+        assert_free(&grid, &r);
+        if let Ok(r) = planner.plan(a, b) {
+            assert_free(&grid, &r);
+        }
     }
 
     #[test]

@@ -10,7 +10,10 @@ fn shared_maps() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!("skipping: {} is absent (a fresh clone has no shared data)", dir.display());
+        eprintln!(
+            "skipping: {} is absent (a fresh clone has no shared data)",
+            dir.display()
+        );
         None
     }
 }
@@ -19,7 +22,11 @@ fn shared_maps() -> Option<PathBuf> {
 fn plan_writes_graph_picture_and_bundle() {
     let Some(maps) = shared_maps() else { return };
     let out = tempfile::tempdir().unwrap();
-    let args = PlanArgs { map: maps.join("willow/map.yaml"), out: Some(out.path().to_path_buf()), quiet: true };
+    let args = PlanArgs {
+        map: maps.join("willow/map.yaml"),
+        out: Some(out.path().to_path_buf()),
+        quiet: true,
+    };
     run(&Config::load(None).unwrap(), &args).unwrap();
     for f in ["graph.json", "plan.png", "willow.waymark.json"] {
         assert!(out.path().join(f).is_file(), "{f} missing");
@@ -33,9 +40,16 @@ fn plan_writes_graph_picture_and_bundle() {
 #[test]
 fn plan_of_a_missing_map_is_a_clear_error() {
     let out = tempfile::tempdir().unwrap();
-    let args = PlanArgs { map: out.path().join("nope.yaml"), out: Some(out.path().join("o")), quiet: true };
+    let args = PlanArgs {
+        map: out.path().join("nope.yaml"),
+        out: Some(out.path().join("o")),
+        quiet: true,
+    };
     let err = run(&Config::load(None).unwrap(), &args).unwrap_err();
     let msg = format!("{err:#}");
     assert!(msg.contains("nope.yaml"), "{msg}");
-    assert!(!out.path().join("o").exists(), "nothing may be written for a map that cannot be read");
+    assert!(
+        !out.path().join("o").exists(),
+        "nothing may be written for a map that cannot be read"
+    );
 }

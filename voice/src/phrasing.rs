@@ -156,7 +156,11 @@ fn capitalize(s: &str) -> String {
 /// ("room 104" is said without an article). Other names keep their capitals and take no
 /// article ("Doctor Lee's office").
 fn is_common_name(spoken: &str) -> bool {
-    let first = spoken.split_whitespace().next().unwrap_or("").to_lowercase();
+    let first = spoken
+        .split_whitespace()
+        .next()
+        .unwrap_or("")
+        .to_lowercase();
     COMMON_FIRST_WORDS.contains(&first.as_str())
 }
 
@@ -184,7 +188,11 @@ fn mid(place: &Place) -> String {
         })
         .collect();
     let name = words.join(" ");
-    if ends_in_number(s) { name } else { format!("the {name}") }
+    if ends_in_number(s) {
+        name
+    } else {
+        format!("the {name}")
+    }
 }
 
 /// A name as said at the start of a sentence.

@@ -490,7 +490,11 @@ fn nearest_restroom_plans_all_then_confirms() {
     // The planner picks the west one by walking distance.
     assert_eq!(
         sc.route("restroom-west", &[(6.0, 0.0), (-4.0, 0.0)]),
-        s(&["The nearest restroom is the west restroom, about 10 metres. Shall I take you there?"])
+        s(
+            &[
+                "The nearest restroom is the west restroom, about 10 metres. Shall I take you there?"
+            ]
+        )
     );
     sc.pose(6.0, 0.0, 0.0, 0.3);
     assert_eq!(sc.hear("yeah"), s(&["[plan restroom-west]"]));
@@ -708,7 +712,11 @@ fn off_route_replans_without_a_second_summary() {
     }
     // Within 3 s off the route: no re-plan yet, only the turn back towards the route
     // line (guidance aims at a point 1.5 m ahead on the route).
-    assert_eq!(heard, s(&["Turn slowly right."]), "within 3 s off the route: no re-plan yet");
+    assert_eq!(
+        heard,
+        s(&["Turn slowly right."]),
+        "within 3 s off the route: no re-plan yet"
+    );
     assert_eq!(
         sc.pose(6.3, 1.5, -0.2, 4.3),
         s(&[

@@ -345,7 +345,10 @@ mod tests {
     fn glancing_contact_slides_along_the_wall() {
         // In the main corridor, heading 20° into the north wall: the walker brushes it
         // once and keeps going east along it, never entering it.
-        let mut w = walker(WalkerConfig::noiseless(), pose2(3.0, 1.6, 20f64.to_radians()));
+        let mut w = walker(
+            WalkerConfig::noiseless(),
+            pose2(3.0, 1.6, 20f64.to_radians()),
+        );
         let world = demo_building().world();
         w.command(WalkerCommand::Walk, 0.0);
         run(&mut w, 0.0, 4.0, 0.05);
