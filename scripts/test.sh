@@ -20,6 +20,18 @@ rustup component list --installed 2>/dev/null | grep -E 'clippy|rustfmt' || true
 if ! cargo fmt --version >/dev/null 2>&1; then rustup component add rustfmt; fi
 if ! cargo clippy --version >/dev/null 2>&1; then rustup component add clippy; fi
 
+step "system packages"
+# The sweep plot's text needs DejaVu Sans (without it that test skips with a message).
+if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then
+  if [ "$(id -u)" -eq 0 ]; then
+    apt-get update -qq && apt-get install -y -qq fonts-dejavu-core
+  elif command -v sudo >/dev/null 2>&1; then
+    sudo apt-get update -qq && sudo apt-get install -y -qq fonts-dejavu-core
+  else
+    echo "warning: fonts-dejavu-core is missing and cannot be installed; the sweep plot test will skip"
+  fi
+fi
+
 step "format"
 cargo fmt --all --check
 

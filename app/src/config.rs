@@ -20,6 +20,12 @@
 //! [walker]                  # the simulated wearer of `waymark demo`
 //! walk_speed_m_s = 1.0
 //! turn_rate_deg_s = 45
+//!
+//! [placement]               # `waymark plan` and `waymark sweep`
+//! range_m = 4.25            # tracking range (a 20 cm marker); --range overrides
+//! candidate_clearance_m = 0.3
+//! target_clearance_m = 0.25
+//! ilp_time_limit_s = 10
 //! ```
 
 use std::path::Path;
@@ -29,6 +35,7 @@ use serde::Deserialize;
 use waymark_backends::localizer::LocalizerConfig;
 use waymark_backends::sim::walker::WalkerConfig;
 use waymark_maps::guidance::GuidanceConfig;
+use waymark_maps::placement::PlacementConfig;
 use waymark_maps::planner::PlannerConfig;
 use waymark_maps::skeleton::SkeletonConfig;
 use waymark_voice::dialog::DialogConfig;
@@ -99,6 +106,9 @@ pub struct Config {
     pub walker: WalkerConfig,
     /// The localizer (`backend = "sim"` in the demo).
     pub localizer: LocalizerConfig,
+    /// Marker placement (`waymark plan`, `waymark sweep`); `--range` / `--marker-size`
+    /// override `range_m`.
+    pub placement: PlacementConfig,
 }
 
 impl Config {

@@ -5,5 +5,8 @@
 
 pub mod config;
 pub mod demo;
+pub mod font;
+pub mod place;
 pub mod plan;
 pub mod render;
+pub mod sweep;

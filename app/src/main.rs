@@ -3,7 +3,7 @@
 //! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
 //! every device (real or simulated) in `waymark-backends`.
 
-use waymark::{config, demo, plan};
+use waymark::{config, demo, plan, sweep};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -41,12 +41,21 @@ enum Command {
     /// It writes demo.png (map, path graph, route, walked track) and transcript.txt.
     Demo(demo::DemoArgs),
 
-    /// Prepare a ROS map for navigation: map.yaml in, path graph + picture + summary out.
+    /// Prepare a ROS map for navigation: map.yaml in, path graph, markers, pictures and
+    /// a summary out.
     ///
     /// Computes the clearance map (exact Euclidean distance transform), the Voronoi
-    /// skeleton of free space and the path graph; writes graph.json, a bundle
-    /// (`NAME.waymark.json`) and plan.png into --out.
+    /// skeleton of free space and the path graph, then places the marker cuboids (the
+    /// paper's algorithm, ours and a proven lower bound), gives them faces, associates
+    /// path points and destinations with markers and audits the hand-over. Writes into
+    /// --out: the bundle (`NAME.waymark.json`), graph.json, plan.png, coverage.png, the
+    /// placement sheet (placement.csv, placement.json), printable faces
+    /// (markers-NN.svg) and summary.txt. `--demo` plans the embedded demo building.
     Plan(plan::PlanArgs),
+
+    /// The paper's experiment: markers against tracking range, for both algorithms and
+    /// the lower bound. Prints a Markdown table; writes sweep.md and sweep.png.
+    Sweep(sweep::SweepArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +64,7 @@ fn main() -> ExitCode {
     let result = config::Config::load(cli.config.as_deref()).and_then(|cfg| match cli.command {
         Command::Demo(args) => demo::run(&cfg, &args),
         Command::Plan(args) => plan::run(&cfg, &args),
+        Command::Sweep(args) => sweep::run(&cfg, &args),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,

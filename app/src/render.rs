@@ -4,14 +4,15 @@
 //! white, occupied black, unknown grey) and north up (grid row 0 at the bottom of the
 //! picture).
 
-use std::io::BufWriter;
 use std::path::Path;
 
 use anyhow::Context;
 use nalgebra::Point2;
 use waymark_maps::graph::PathGraph;
-use waymark_maps::grid::{OCCUPIED_MIN, OccupancyGrid, is_free_value};
+use waymark_maps::grid::{Cell, OCCUPIED_MIN, OccupancyGrid, is_free_value};
 use waymark_maps::markers::MarkerDb;
+
+use crate::font;
 
 /// An RGB colour.
 pub type Rgb = [u8; 3];
@@ -173,30 +174,138 @@ impl<'g> Canvas<'g> {
         (self.scale as f64 * 1.8).max(2.5)
     }
 
+    /// Fills one grid cell with a colour (its `scale × scale` block of pixels).
+    pub fn fill_cell(&mut self, (gx, gy): Cell, c: Rgb) {
+        if gx >= self.grid.width || gy >= self.grid.height {
+            return;
+        }
+        let s = self.scale;
+        let py0 = (self.grid.height - 1 - gy) * s;
+        for py in py0..py0 + s {
+            for px in gx * s..(gx + 1) * s {
+                self.put(px as i64, py as i64, c);
+            }
+        }
+    }
+
+    /// Writes `text` (digits and `-`, [`crate::font`]) centred on a world point, each
+    /// font pixel `px` picture pixels wide, on a filled box of `background` with a
+    /// one-pixel `foreground` frame.
+    pub fn label(
+        &mut self,
+        p: Point2<f64>,
+        text: &str,
+        px: usize,
+        foreground: Rgb,
+        background: Rgb,
+    ) {
+        let px = px.max(1);
+        let (cx, cy) = self.to_px(p);
+        let (tw, th) = font::text_size(text);
+        let (w, h) = ((tw * px) as i64, (th * px) as i64);
+        let pad = px as i64;
+        let x0 = cx.round() as i64 - w / 2;
+        let y0 = cy.round() as i64 - h / 2;
+        for y in y0 - pad - 1..=y0 + h + pad {
+            for x in x0 - pad - 1..=x0 + w + pad {
+                let edge = y == y0 - pad - 1
+                    || y == y0 + h + pad
+                    || x == x0 - pad - 1
+                    || x == x0 + w + pad;
+                self.put(x, y, if edge { foreground } else { background });
+            }
+        }
+        let mut lit = Vec::new();
+        font::rasterize(text, |x, y| lit.push((x, y)));
+        for (fx, fy) in lit {
+            for dy in 0..px {
+                for dx in 0..px {
+                    self.put(
+                        x0 + (fx * px + dx) as i64,
+                        y0 + (fy * px + dy) as i64,
+                        foreground,
+                    );
+                }
+            }
+        }
+    }
+
+    /// Pixels per grid cell.
+    pub fn scale(&self) -> usize {
+        self.scale
+    }
+
+    /// The picture as PNG bytes.
+    pub fn encode_png(&self) -> anyhow::Result<Vec<u8>> {
+        encode_rgb_png(&self.pixels, self.width, self.height)
+    }
+
     /// Writes the picture as a PNG, atomically (temp file + rename).
     pub fn save_png(&self, path: &Path) -> anyhow::Result<()> {
-        let tmp = path.with_extension("png.tmp");
-        let write = || -> anyhow::Result<()> {
-            let file = std::fs::File::create(&tmp)?;
-            let mut enc =
-                png::Encoder::new(BufWriter::new(file), self.width as u32, self.height as u32);
-            enc.set_color(png::ColorType::Rgb);
-            enc.set_depth(png::BitDepth::Eight);
-            let mut writer = enc.write_header()?;
-            writer.write_image_data(&self.pixels)?;
-            writer.finish()?;
-            Ok(())
-        };
-        write().with_context(|| format!("cannot write picture {}", tmp.display()))?;
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot write picture {}", path.display()))?;
-        Ok(())
+        let bytes = self
+            .encode_png()
+            .with_context(|| format!("cannot encode picture {}", path.display()))?;
+        crate::plan::write_atomic(path, &bytes)
     }
 
     /// Size of the picture in pixels.
     pub fn size(&self) -> (usize, usize) {
         (self.width, self.height)
     }
+}
+
+/// Encodes 8-bit RGB pixels (rows top first) as PNG bytes.
+pub fn encode_rgb_png(pixels: &[u8], width: usize, height: usize) -> anyhow::Result<Vec<u8>> {
+    anyhow::ensure!(
+        pixels.len() == width * height * 3,
+        "{} bytes are not a {width} × {height} RGB picture",
+        pixels.len()
+    );
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, width as u32, height as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header()?;
+        writer.write_image_data(pixels)?;
+        writer.finish()?;
+    }
+    Ok(bytes)
+}
+
+/// The `i`-th of a sequence of well-separated colours (hues a golden angle apart,
+/// alternating in lightness), so that neighbouring markers differ.
+pub fn palette(i: usize) -> Rgb {
+    let hue = (i as f64 * 137.507_764).rem_euclid(360.0);
+    let (s, v) = if i.is_multiple_of(2) {
+        (0.85, 0.85)
+    } else {
+        (0.65, 0.65)
+    };
+    hsv(hue, s, v)
+}
+
+/// A colour mixed with white: `amount` 0 keeps it, 1 gives white.
+pub fn lighten(c: Rgb, amount: f64) -> Rgb {
+    let a = amount.clamp(0.0, 1.0);
+    c.map(|v| (f64::from(v) + (255.0 - f64::from(v)) * a).round() as u8)
+}
+
+/// HSV (hue in degrees, saturation and value in 0..=1) to RGB.
+fn hsv(h: f64, s: f64, v: f64) -> Rgb {
+    let c = v * s;
+    let hp = h / 60.0;
+    let x = c * (1.0 - (hp.rem_euclid(2.0) - 1.0).abs());
+    let (r, g, b) = match hp as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    [r, g, b].map(|u| ((u + m) * 255.0).round().clamp(0.0, 255.0) as u8)
 }
 
 #[cfg(test)]
@@ -216,5 +325,22 @@ mod tests {
         let p = dir.path().join("x.png");
         c.save_png(&p).unwrap();
         assert!(std::fs::metadata(&p).unwrap().len() > 50);
+    }
+
+    #[test]
+    fn labels_and_cells_are_drawn() {
+        let g = OccupancyGrid::new(40, 40, 0.1, [0.0, 0.0], FREE);
+        let mut c = Canvas::of_grid(&g, 80);
+        assert_eq!(c.scale(), 2);
+        c.fill_cell((0, 0), [1, 2, 3]);
+        // Cell (0, 0) is the bottom-left 2 × 2 block.
+        let i = ((80 - 1) * 80) * 3;
+        assert_eq!(&c.pixels[i..i + 3], &[1, 2, 3]);
+        c.label(Point2::new(2.0, 2.0), "7", 1, [0, 0, 0], [255, 255, 0]);
+        let dark = c.pixels.chunks(3).filter(|p| p == &[0, 0, 0]).count();
+        let yellow = c.pixels.chunks(3).filter(|p| p == &[255, 255, 0]).count();
+        assert!(dark > 8 && yellow > 10, "{dark} {yellow}");
+        assert_ne!(palette(0), palette(1));
+        assert_eq!(lighten([0, 0, 0], 1.0), [255, 255, 255]);
     }
 }

@@ -31,6 +31,15 @@
 //! | `markers.dictionary` | string | ArUco dictionary, e.g. `DICT_4X4_50` |
 //! | `markers.marker_length_m` | number | side of every face's black square |
 //! | `markers.cuboids[]` | objects | `id` (unique), `position [x, y, z]`, `half_depth_m`, `faces [{aruco_id, normal_yaw_rad}]` (ArUco ids unique in the bundle) |
+//! | `placement` | object, may be absent | the marker placement plan ([`PlacementRecord`]); absent (or `null`) when the bundle has none |
+//! | `placement.algorithm` | string | `paper` or `better`, as `placement.placement.algorithm` |
+//! | `placement.range_m` | number | the tracking range the plan was made for, as `placement.placement.range_m` |
+//! | `placement.placement` | object | `algorithm`, `range_m`, `markers [{cell [x, y] (grid column, row), position [x, y], clearance_m}]`, `coverable_cells`, `covered_cells`, `uncoverable [[x, y], …]`, `lower_bound` (`{markers, optimal, lp_value}` or null) |
+//! | `placement.association` | object | `edge_points` (per graph edge, per polyline point: cuboid id or null), `nodes` (per graph node: cuboid id or null), `uncovered_points [[x, y], …]` |
+//! | `placement.audit` | object | the hand-over audit: `failures [{edge, at [x, y], from_m, to_m, kind, before, after, suggestion}]` (`kind` is `"uncovered"` or `{"short_overlap": {"overlap_m": …}}`; `before`, `after` cuboid ids or null; `suggestion` `[x, y]` or null), `checked_edges`, `checked_points`, `handover_margin_m` |
+//!
+//! `placement` was added to version 1 without a version change: readers that do not know
+//! it ignore it, and bundles written before it load with no placement plan.
 //!
 //! ## Grid cells
 //!
@@ -52,6 +61,9 @@ use crate::destination::Destination;
 use crate::graph::PathGraph;
 use crate::grid::OccupancyGrid;
 use crate::markers::MarkerDb;
+use crate::placement::association::Association;
+use crate::placement::audit::{AuditReport, GapKind};
+use crate::placement::{Algorithm, Placement};
 
 /// The bundle format version this build writes, and the newest it reads.
 pub const FORMAT_VERSION: u32 = 1;
@@ -118,6 +130,39 @@ pub struct MapBundle {
     pub destinations: Vec<Destination>,
     /// The marker database.
     pub markers: MarkerDb,
+    /// The marker placement plan, when the bundle was prepared with one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub placement: Option<PlacementRecord>,
+}
+
+/// The marker placement plan kept in a bundle: how the cuboids were placed, which marker
+/// serves each path point, and the hand-over audit. Cuboid ids in the association and the
+/// audit are those of the bundle's [`MarkerDb`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlacementRecord {
+    /// The algorithm that placed the cuboids (equals `placement.algorithm`).
+    pub algorithm: Algorithm,
+    /// The tracking range the plan was made for, metres (equals `placement.range_m`).
+    pub range_m: f64,
+    /// The placement itself.
+    pub placement: Placement,
+    /// Path points → markers, for the bundle's graph and marker database.
+    pub association: Association,
+    /// The hand-over audit along the bundle's graph edges.
+    pub audit: AuditReport,
+}
+
+impl PlacementRecord {
+    /// A record of a placement, its association and its audit.
+    pub fn new(placement: Placement, association: Association, audit: AuditReport) -> Self {
+        Self {
+            algorithm: placement.algorithm,
+            range_m: placement.range_m,
+            placement,
+            association,
+            audit,
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -141,7 +186,14 @@ impl MapBundle {
             graph,
             destinations,
             markers,
+            placement: None,
         }
+    }
+
+    /// The bundle with a placement plan.
+    pub fn with_placement(mut self, placement: PlacementRecord) -> Self {
+        self.placement = Some(placement);
+        self
     }
 
     /// Validates the bundle, then serialises it as compact JSON.
@@ -164,7 +216,11 @@ impl MapBundle {
     /// finite origin; graph edges between existing nodes, node components below
     /// `component_count`, finite coordinates, lengths and clearances; unique non-empty
     /// destination ids with finite positions and existing nearest markers; unique cuboid
-    /// and ArUco ids, finite marker poses and a positive marker length.
+    /// and ArUco ids, finite marker poses and a positive marker length; and, with a
+    /// placement plan, its consistency with the graph and the markers (see
+    /// [`PlacementRecord`]): one association entry per graph node and per polyline
+    /// point, every cuboid id it names in the marker database, audit gaps on existing
+    /// edges, finite numbers throughout.
     pub fn validate(&self) -> Result<(), BundleError> {
         check_version(self.format_version)?;
         let invalid = BundleError::Invalid;
@@ -266,8 +322,131 @@ impl MapBundle {
                 }
             }
         }
+        if let Some(p) = &self.placement {
+            check_placement(p, g, &cuboid_ids).map_err(|e| invalid(format!("placement: {e}")))?;
+        }
         Ok(())
     }
+}
+
+/// The consistency of a placement plan with the bundle's graph and cuboid ids.
+fn check_placement(
+    p: &PlacementRecord,
+    g: &PathGraph,
+    cuboid_ids: &HashSet<u32>,
+) -> Result<(), String> {
+    let pl = &p.placement;
+    if !(p.range_m.is_finite() && p.range_m > 0.0) {
+        return Err(format!("range {} m is not positive", p.range_m));
+    }
+    if p.algorithm != pl.algorithm || p.range_m != pl.range_m {
+        return Err(format!(
+            "the record says {:?} at {} m but the placement was made by {:?} at {} m",
+            p.algorithm, p.range_m, pl.algorithm, pl.range_m
+        ));
+    }
+    if let Some(i) = pl
+        .markers
+        .iter()
+        .position(|c| !(finite2(c.position.x, c.position.y) && c.clearance_m.is_finite()))
+    {
+        return Err(format!("marker {i} has a non-finite value"));
+    }
+    if pl.uncoverable.iter().any(|q| !finite2(q.x, q.y)) {
+        return Err("an uncoverable point is not finite".into());
+    }
+    if pl.covered_cells > pl.coverable_cells {
+        return Err(format!(
+            "{} cells covered of only {} coverable",
+            pl.covered_cells, pl.coverable_cells
+        ));
+    }
+    if let Some(lb) = &pl.lower_bound
+        && !lb.lp_value.is_finite()
+    {
+        return Err("the lower bound's LP value is not finite".into());
+    }
+
+    let a = &p.association;
+    if a.nodes.len() != g.nodes.len() {
+        return Err(format!(
+            "the association has {} nodes, the graph {}",
+            a.nodes.len(),
+            g.nodes.len()
+        ));
+    }
+    if a.edge_points.len() != g.edges.len() {
+        return Err(format!(
+            "the association has {} edges, the graph {}",
+            a.edge_points.len(),
+            g.edges.len()
+        ));
+    }
+    for (i, (pts, e)) in a.edge_points.iter().zip(&g.edges).enumerate() {
+        if pts.len() != e.polyline.len() {
+            return Err(format!(
+                "the association has {} points on edge {i}, its polyline {}",
+                pts.len(),
+                e.polyline.len()
+            ));
+        }
+    }
+    let named = a
+        .nodes
+        .iter()
+        .chain(a.edge_points.iter().flatten())
+        .flatten();
+    if let Some(m) = named.copied().find(|m| !cuboid_ids.contains(m)) {
+        return Err(format!(
+            "the association names marker {m}, which is not in the marker database"
+        ));
+    }
+    if a.uncovered_points.iter().any(|q| !finite2(q.x, q.y)) {
+        return Err("an uncovered point is not finite".into());
+    }
+
+    let au = &p.audit;
+    if !au.handover_margin_m.is_finite() {
+        return Err("the audit's hand-over margin is not finite".into());
+    }
+    if au.checked_edges > g.edges.len() {
+        return Err(format!(
+            "the audit checked {} edges of {}",
+            au.checked_edges,
+            g.edges.len()
+        ));
+    }
+    for (i, gap) in au.failures.iter().enumerate() {
+        if gap.edge >= g.edges.len() {
+            return Err(format!(
+                "audit gap {i} is on edge {}, but there are {} edges",
+                gap.edge,
+                g.edges.len()
+            ));
+        }
+        let overlap_ok = match gap.kind {
+            GapKind::ShortOverlap { overlap_m } => overlap_m.is_finite(),
+            GapKind::Uncovered => true,
+        };
+        if !(finite2(gap.at.x, gap.at.y)
+            && gap.from_m.is_finite()
+            && gap.to_m.is_finite()
+            && overlap_ok
+            && gap.suggestion.is_none_or(|q| finite2(q.x, q.y)))
+        {
+            return Err(format!("audit gap {i} has a non-finite value"));
+        }
+        if let Some(m) = [gap.before, gap.after]
+            .into_iter()
+            .flatten()
+            .find(|m| !cuboid_ids.contains(m))
+        {
+            return Err(format!(
+                "audit gap {i} names marker {m}, which is not in the marker database"
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn finite2(x: f64, y: f64) -> bool {
@@ -617,6 +796,116 @@ mod tests {
             destinations,
             markers,
         )
+    }
+
+    fn with_plan() -> MapBundle {
+        use crate::placement::audit::HandoverGap;
+        use crate::placement::{Candidate, LowerBound};
+        let placement = Placement {
+            algorithm: Algorithm::Better,
+            range_m: 4.25,
+            markers: vec![Candidate {
+                cell: (12, 8),
+                position: Point2::new(0.5, 0.5),
+                clearance_m: 0.35,
+            }],
+            coverable_cells: 900,
+            covered_cells: 900,
+            uncoverable: vec![Point2::new(-1.2, 3.55)],
+            lower_bound: Some(LowerBound {
+                markers: 1,
+                optimal: true,
+                lp_value: 1.0,
+            }),
+        };
+        let association = Association {
+            edge_points: vec![vec![Some(3), None]],
+            nodes: vec![Some(3), None],
+            uncovered_points: vec![Point2::new(1.0 / 3.0, 0.7)],
+        };
+        let audit = AuditReport {
+            failures: vec![HandoverGap {
+                edge: 0,
+                at: Point2::new(0.3, 0.6),
+                from_m: 0.4,
+                to_m: 0.55,
+                kind: GapKind::ShortOverlap { overlap_m: 0.1 },
+                before: Some(3),
+                after: None,
+                suggestion: Some(Point2::new(0.3, 0.65)),
+            }],
+            checked_edges: 1,
+            checked_points: 12,
+            handover_margin_m: 0.5,
+        };
+        sample().with_placement(PlacementRecord::new(placement, association, audit))
+    }
+
+    #[test]
+    fn placement_plan_round_trips_and_is_optional() {
+        let b = with_plan();
+        let bytes = b.to_json_bytes().unwrap();
+        assert_eq!(MapBundle::from_json_bytes(&bytes).unwrap(), b);
+        let v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(v["format_version"], 1);
+        assert_eq!(v["placement"]["algorithm"], "better");
+        assert_eq!(
+            v["placement"]["association"]["edge_points"][0][1],
+            serde_json::Value::Null
+        );
+        assert_eq!(
+            v["placement"]["audit"]["failures"][0]["kind"]["short_overlap"]["overlap_m"],
+            0.1
+        );
+        // A bundle without a plan writes no `placement` key, and version-1 bundles
+        // written before the key existed (or with `null`) still load.
+        let plain = sample().to_json_bytes().unwrap();
+        let mut v: serde_json::Value = serde_json::from_slice(&plain).unwrap();
+        assert!(v.get("placement").is_none());
+        assert_eq!(MapBundle::from_json_bytes(&plain).unwrap().placement, None);
+        v["placement"] = serde_json::Value::Null;
+        let back = MapBundle::from_json_bytes(&serde_json::to_vec(&v).unwrap()).unwrap();
+        assert_eq!(back, sample());
+    }
+
+    #[test]
+    fn placement_plan_is_validated() {
+        fn plan(b: &mut MapBundle) -> &mut PlacementRecord {
+            b.placement.as_mut().unwrap()
+        }
+        let mut b = with_plan();
+        plan(&mut b).association.nodes[1] = Some(42);
+        assert!(invalid_message(&b).contains("marker 42"));
+        let mut b = with_plan();
+        plan(&mut b).association.edge_points[0].push(None);
+        assert!(invalid_message(&b).contains("edge 0"));
+        let mut b = with_plan();
+        plan(&mut b).association.nodes.pop();
+        assert!(invalid_message(&b).contains("nodes"));
+        let mut b = with_plan();
+        plan(&mut b).audit.failures[0].edge = 5;
+        assert!(invalid_message(&b).contains("edge 5"));
+        let mut b = with_plan();
+        plan(&mut b).audit.failures[0].after = Some(8);
+        assert!(invalid_message(&b).contains("marker 8"));
+        let mut b = with_plan();
+        plan(&mut b).audit.failures[0].suggestion = Some(Point2::new(f64::NAN, 0.0));
+        assert!(invalid_message(&b).contains("non-finite"));
+        let mut b = with_plan();
+        plan(&mut b).range_m = 3.0;
+        assert!(invalid_message(&b).contains("placement"));
+        let mut b = with_plan();
+        plan(&mut b).placement.covered_cells = 901;
+        assert!(invalid_message(&b).contains("901"));
+        assert!(b.to_json_bytes().is_err());
+        // The same on the wire.
+        let mut v: serde_json::Value =
+            serde_json::from_slice(&with_plan().to_json_bytes().unwrap()).unwrap();
+        v["placement"]["association"]["nodes"][0] = 77.into();
+        assert!(matches!(
+            MapBundle::from_json_bytes(&serde_json::to_vec(&v).unwrap()),
+            Err(BundleError::Invalid(m)) if m.contains("marker 77")
+        ));
     }
 
     fn invalid_message(b: &MapBundle) -> String {

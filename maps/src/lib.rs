@@ -11,6 +11,7 @@
 #![deny(missing_docs)]
 
 pub mod angle;
+pub mod aruco_dict;
 pub mod bundle;
 pub mod destination;
 pub mod edt;
@@ -18,6 +19,7 @@ pub mod graph;
 pub mod grid;
 pub mod guidance;
 pub mod markers;
+pub mod placement;
 pub mod planner;
 pub mod pose;
 pub mod ros;

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use waymark::config::Config;
+use waymark::place::MarkerArgs;
 use waymark::plan::{PlanArgs, run};
 
 fn shared_maps() -> Option<PathBuf> {
@@ -22,10 +23,16 @@ fn shared_maps() -> Option<PathBuf> {
 fn plan_writes_graph_picture_and_bundle() {
     let Some(maps) = shared_maps() else { return };
     let out = tempfile::tempdir().unwrap();
+    // Markers are tested on the demo building (`placement`); here the graph only.
     let args = PlanArgs {
-        map: maps.join("willow/map.yaml"),
+        map: Some(maps.join("willow/map.yaml")),
         out: Some(out.path().to_path_buf()),
         quiet: true,
+        markers: MarkerArgs {
+            markers: false,
+            ..MarkerArgs::default()
+        },
+        ..PlanArgs::default()
     };
     run(&Config::load(None).unwrap(), &args).unwrap();
     for f in ["graph.json", "plan.png", "willow.waymark.json"] {
@@ -41,9 +48,10 @@ fn plan_writes_graph_picture_and_bundle() {
 fn plan_of_a_missing_map_is_a_clear_error() {
     let out = tempfile::tempdir().unwrap();
     let args = PlanArgs {
-        map: out.path().join("nope.yaml"),
+        map: Some(out.path().join("nope.yaml")),
         out: Some(out.path().join("o")),
         quiet: true,
+        ..PlanArgs::default()
     };
     let err = run(&Config::load(None).unwrap(), &args).unwrap_err();
     let msg = format!("{err:#}");

@@ -3,6 +3,9 @@
 //! Modules:
 //! - `demo`: the simulated walk from "take me to room 104" to arrival, and its safety.
 //! - `plan`: `waymark plan` on real public maps (skips without `../shared/data`).
+//! - `placement`: marker placement on the demo building: outputs, 100 % coverage by a
+//!   brute-force line of sight, `bound ≤ better ≤ paper`, bad input, the sweep.
 
 mod demo;
+mod placement;
 mod plan;

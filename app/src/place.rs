@@ -1,0 +1,642 @@
+//! Marker placement for `waymark plan` and `waymark sweep`: the paper's algorithm, ours
+//! and the lower bound on one shared coverage problem, then faces, association, the
+//! hand-over audit, the placement sheet, the printable faces and the coverage picture.
+//!
+//! Every algorithm lives in `waymark_maps::placement`; this module runs its stages in
+//! order, times them and turns the results into files for people.
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use nalgebra::Point2;
+use waymark_maps::destination::Destination;
+use waymark_maps::edt::ClearanceMap;
+use waymark_maps::graph::PathGraph;
+use waymark_maps::grid::OccupancyGrid;
+use waymark_maps::markers::MarkerDb;
+use waymark_maps::placement::association::{self, Association, DestinationMarker, MarkerMatch};
+use waymark_maps::placement::audit::{self, AuditConfig, AuditReport, GapKind};
+use waymark_maps::placement::better::{self, BetterReport};
+use waymark_maps::placement::bound::{self, BoundStats};
+use waymark_maps::placement::faces::{self, FaceConfig};
+use waymark_maps::placement::print::{self, Page, PlacementSheet};
+use waymark_maps::placement::{
+    Algorithm, CoverageProblem, LowerBound, Placement, PlacementConfig, PlacementError,
+    tracking_range_m,
+};
+
+use crate::render::{Canvas, colour, lighten, palette};
+
+/// The marker options shared by `waymark plan` and `waymark sweep`.
+#[derive(Args, Debug, Clone)]
+pub struct MarkerArgs {
+    /// Place markers (on by default; `--no-markers` computes the path graph only).
+    #[arg(long = "no-markers", action = clap::ArgAction::SetFalse)]
+    pub markers: bool,
+    /// Side of the printed markers: `20cm`, `200mm`, `0.2m` or `0.2` (metres). The
+    /// tracking range follows the paper's measurements, linear in size (10/20/30/40 cm
+    /// → 2.1/4.25/6.3/8.5 m). Default: 20 cm.
+    #[arg(long, value_parser = parse_marker_size_m, conflicts_with = "range")]
+    pub marker_size: Option<f64>,
+    /// The markers' tracking range in metres, instead of --marker-size.
+    #[arg(long, value_parser = parse_range_m)]
+    pub range: Option<f64>,
+    /// Which placement goes into the bundle, the sheet and the pictures (the summary
+    /// always shows both, and the lower bound).
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::Better)]
+    pub algorithm: AlgorithmArg,
+}
+
+impl Default for MarkerArgs {
+    fn default() -> Self {
+        Self {
+            markers: true,
+            marker_size: None,
+            range: None,
+            algorithm: AlgorithmArg::Better,
+        }
+    }
+}
+
+impl MarkerArgs {
+    /// `(range_m, marker_size_m)`: from --range, else --marker-size, else the
+    /// configured range (default: a 20 cm marker's 4.25 m).
+    pub fn range_and_size(&self, configured_range_m: f64) -> (f64, f64) {
+        match (self.range, self.marker_size) {
+            (Some(r), _) => (r, r / tracking_range_m(1.0)),
+            (None, Some(s)) => (tracking_range_m(s), s),
+            (None, None) => (
+                configured_range_m,
+                configured_range_m / tracking_range_m(1.0),
+            ),
+        }
+    }
+}
+
+/// `--algorithm` on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum AlgorithmArg {
+    /// Ours: greedy set cover on a denser candidate set, pruning and local search.
+    Better,
+    /// The paper's Algorithms 1–3.
+    Paper,
+}
+
+impl AlgorithmArg {
+    /// The library's name for it.
+    pub fn algorithm(self) -> Algorithm {
+        match self {
+            AlgorithmArg::Better => Algorithm::Better,
+            AlgorithmArg::Paper => Algorithm::Paper,
+        }
+    }
+}
+
+/// Parses a marker side: `20cm`, `200mm`, `0.2m` or a bare number of metres.
+pub fn parse_marker_size_m(text: &str) -> Result<f64, String> {
+    let t = text.trim().to_ascii_lowercase();
+    let (number, scale) = if let Some(n) = t.strip_suffix("mm") {
+        (n, 1e-3)
+    } else if let Some(n) = t.strip_suffix("cm") {
+        (n, 1e-2)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 1.0)
+    } else {
+        (t.as_str(), 1.0)
+    };
+    let v: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a length; write e.g. 20cm, 200mm or 0.2m"))?;
+    let m = v * scale;
+    if !(m.is_finite() && m > 0.0) {
+        return Err(format!("marker size `{text}` must be a positive length"));
+    }
+    if m > 2.0 {
+        return Err(format!(
+            "a marker of {m} m is implausible; did you mean {v}cm? (a bare number is metres)"
+        ));
+    }
+    Ok(m)
+}
+
+/// Parses a tracking range in metres (a positive number, `m` suffix allowed).
+pub fn parse_range_m(text: &str) -> Result<f64, String> {
+    let t = text.trim();
+    let t = t.strip_suffix('m').unwrap_or(t).trim();
+    match t.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "range `{text}` must be a positive number of metres"
+        )),
+    }
+}
+
+/// Paper, better and the bound on one coverage problem, with what each stage took.
+pub struct PlacementRun {
+    /// The coverage problem over the union of the paper's candidates and the dense
+    /// lattice (the one `better` and the bound work on).
+    pub problem: CoverageProblem,
+    /// The paper's placement (on its own candidates), with the lower bound.
+    pub paper: Placement,
+    /// Our placement, with the lower bound.
+    pub better: Placement,
+    /// The lower bound over the union of candidates (so for both algorithms).
+    pub bound: LowerBound,
+    /// What the bound computation did.
+    pub bound_stats: BoundStats,
+    /// What our search did.
+    pub better_report: BetterReport,
+    /// Candidates the paper's algorithm generated.
+    pub paper_candidates: usize,
+    /// Dense lattice candidates added to them.
+    pub dense_candidates: usize,
+    /// Wall time of the paper's algorithm.
+    pub paper_time: Duration,
+    /// Wall time of ours: dense candidates, coverage of the union, search.
+    pub better_time: Duration,
+    /// Wall time of the bound.
+    pub bound_time: Duration,
+    /// Wall time per stage, for the summary.
+    pub timings: Vec<(&'static str, Duration)>,
+}
+
+impl PlacementRun {
+    /// The placement of an algorithm.
+    pub fn placement(&self, algorithm: Algorithm) -> &Placement {
+        match algorithm {
+            Algorithm::Paper => &self.paper,
+            Algorithm::Better => &self.better,
+        }
+    }
+}
+
+/// Runs the paper's algorithm, ours and the lower bound (see [`PlacementRun`]).
+/// `progress` gets one step per stage (four).
+pub fn place_markers(
+    grid: &OccupancyGrid,
+    clearance: &ClearanceMap,
+    cfg: &PlacementConfig,
+    progress: &indicatif::ProgressBar,
+) -> Result<PlacementRun, PlacementError> {
+    let mut timings = Vec::new();
+
+    // One implementation of the union of candidates (the paper's, its markers and the
+    // dense lattice) and of our search: `better::prepare`.
+    progress.set_message("placement: paper's algorithm, coverage, our algorithm");
+    let prep = better::prepare(grid, clearance, cfg)?;
+    let r = &prep.report;
+    let paper_time = Duration::from_secs_f64(r.paper_s);
+    let coverage_time = Duration::from_secs_f64(r.coverage_s);
+    let search_time = Duration::from_secs_f64(r.search_s);
+    timings.push(("paper (Alg. 1–3)", paper_time));
+    timings.push(("coverage", coverage_time));
+    timings.push(("better (search)", search_time));
+    progress.inc(3);
+    let (paper_candidates, dense_candidates) = (r.paper_candidates, r.dense_candidates);
+    let better_report = r.better.clone();
+    let better::Preparation {
+        paper: mut paper_placement,
+        better: mut better_placement,
+        problem,
+        ..
+    } = prep;
+
+    progress.set_message("placement: lower bound");
+    let t = Instant::now();
+    let (bound, bound_stats) = bound::lower_bound_report(&problem, cfg);
+    let bound_time = t.elapsed();
+    timings.push(("lower bound", bound_time));
+    progress.inc(1);
+
+    paper_placement.lower_bound = Some(bound);
+    better_placement.lower_bound = Some(bound);
+    Ok(PlacementRun {
+        problem,
+        paper: paper_placement,
+        better: better_placement,
+        bound,
+        bound_stats,
+        better_report,
+        paper_candidates,
+        dense_candidates,
+        paper_time,
+        better_time: coverage_time + search_time,
+        bound_time,
+        timings,
+    })
+}
+
+/// Everything made from the chosen placement: the marker database and what depends on
+/// it, ready to be written.
+pub struct MarkerPlan {
+    /// The algorithm whose placement this is.
+    pub algorithm: Algorithm,
+    /// Tracking range, metres.
+    pub range_m: f64,
+    /// Side of the printed markers, metres.
+    pub marker_size_m: f64,
+    /// Cuboids, faces and poses for the localizer.
+    pub db: MarkerDb,
+    /// Path points → markers.
+    pub association: Association,
+    /// The hand-over audit.
+    pub audit: AuditReport,
+    /// The destinations with their nearest marker filled.
+    pub destinations: Vec<Destination>,
+    /// How each destination's marker was chosen.
+    pub destination_markers: Vec<DestinationMarker>,
+    /// The installer's sheet.
+    pub sheet: PlacementSheet,
+    /// Printable pages of the faces (SVG documents).
+    pub pages: Vec<String>,
+    /// Said about the pages when they are not A4 (the face does not fit).
+    pub pages_note: Option<String>,
+    /// Wall time per stage.
+    pub timings: Vec<(&'static str, Duration)>,
+}
+
+/// Faces, association, audit, sheet and printable pages of the chosen placement.
+/// `progress` gets one step per stage (three).
+#[allow(clippy::too_many_arguments)]
+pub fn marker_plan(
+    grid: &OccupancyGrid,
+    clearance: &ClearanceMap,
+    graph: &PathGraph,
+    destinations: &[Destination],
+    placement: &Placement,
+    cfg: &PlacementConfig,
+    marker_size_m: f64,
+    progress: &indicatif::ProgressBar,
+) -> anyhow::Result<MarkerPlan> {
+    let mut timings = Vec::new();
+    progress.set_message("faces and marker database");
+    let t = Instant::now();
+    // The corridor test needs sight along the corridor of twice its width: never cap
+    // the sight below the default (a 20 cm marker's range), even for short ranges.
+    let defaults = FaceConfig::default();
+    let face_cfg = FaceConfig {
+        marker_length_m: marker_size_m,
+        sight_cap_m: cfg.range_m.max(defaults.sight_cap_m),
+        ..defaults
+    };
+    let db = faces::marker_db_for(grid, &placement.markers, &face_cfg)
+        .context("cannot give the cuboids their faces")?;
+    timings.push(("faces", t.elapsed()));
+    progress.inc(1);
+
+    progress.set_message("association");
+    let t = Instant::now();
+    let association = association::associate(grid, graph, &db, cfg.range_m);
+    let mut destinations = destinations.to_vec();
+    let destination_markers =
+        association::associate_destinations(grid, &db, cfg.range_m, &mut destinations);
+    timings.push(("association", t.elapsed()));
+    progress.inc(1);
+
+    progress.set_message("hand-over audit");
+    let t = Instant::now();
+    let audit_cfg = AuditConfig {
+        range_m: cfg.range_m,
+        candidate_clearance_m: cfg.candidate_clearance_m,
+        ..AuditConfig::default()
+    };
+    let audit = audit::audit(grid, clearance, graph, &db, &audit_cfg);
+    timings.push(("hand-over audit", t.elapsed()));
+    progress.inc(1);
+
+    let t = Instant::now();
+    let sheet = PlacementSheet::new(&db, &destinations);
+    let labels = print::face_labels(&db);
+    let side_mm = marker_size_m * 1000.0;
+    // True size on the smallest ISO page that holds a face (A4 for 10 cm faces, A3 for
+    // 20 cm ones); larger faces get one SVG each, the size of the face.
+    let (pages, pages_note) = match Page::smallest_iso_for(side_mm) {
+        Some(page) => {
+            let pages = print::sheet_svg(&db.dictionary, &labels, side_mm, page)
+                .context("cannot lay out the printable faces")?;
+            (
+                pages,
+                (page == Page::A3).then(|| "print the marker pages on A3 at 100 %".to_string()),
+            )
+        }
+        None => {
+            let pages = labels
+                .iter()
+                .map(|(id, label)| {
+                    print::face_svg(&db.dictionary, *id, side_mm, label)
+                        .with_context(|| format!("cannot draw face {id} of {}", db.dictionary))
+                })
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            (
+                pages,
+                Some(format!(
+                    "a {side_mm:.0} mm face does not fit on A3 with its quiet zone: one \
+                     true-size face per SVG (print at 100 %)"
+                )),
+            )
+        }
+    };
+    timings.push(("sheet and faces", t.elapsed()));
+    Ok(MarkerPlan {
+        algorithm: placement.algorithm,
+        range_m: cfg.range_m,
+        marker_size_m,
+        db,
+        association,
+        audit,
+        destinations,
+        destination_markers,
+        sheet,
+        pages,
+        pages_note,
+        timings,
+    })
+}
+
+/// The coverage picture: every target cell tinted in the colour of the nearest marker
+/// that covers it (darker where several do), uncoverable cells red, and every cuboid
+/// drawn and numbered with its id.
+pub fn coverage_picture<'g>(
+    grid: &'g OccupancyGrid,
+    problem: &CoverageProblem,
+    db: &MarkerDb,
+) -> Canvas<'g> {
+    let mut canvas = Canvas::of_grid(grid, 1200);
+    // Each cuboid's candidate in the problem (same floor position).
+    let index_of: HashMap<(u64, u64), usize> = problem
+        .candidates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| ((c.position.x.to_bits(), c.position.y.to_bits()), i))
+        .collect();
+    let mut best: Vec<Option<(f64, u32)>> = vec![None; problem.targets.len()];
+    let mut count = vec![0u16; problem.targets.len()];
+    for cub in &db.cuboids {
+        let at = cub.floor_position();
+        let candidate = index_of
+            .get(&(at.x.to_bits(), at.y.to_bits()))
+            .copied()
+            .or_else(|| nearest_candidate(problem, at));
+        let Some(ci) = candidate else { continue };
+        for &t in &problem.covers[ci] {
+            let t = t as usize;
+            let d = (problem.target_position(t) - at).norm();
+            count[t] = count[t].saturating_add(1);
+            if best[t].is_none_or(|(bd, _)| d < bd) {
+                best[t] = Some((d, cub.id));
+            }
+        }
+    }
+    for (t, b) in best.iter().enumerate() {
+        let cell = problem.target_cell(t);
+        match b {
+            Some((_, id)) => {
+                let amount = if count[t] > 1 { 0.35 } else { 0.6 };
+                canvas.fill_cell(cell, lighten(palette(*id as usize), amount));
+            }
+            None => canvas.fill_cell(cell, [235, 60, 60]),
+        }
+    }
+    let r = (canvas.scale() as f64 * 2.5).max(3.0);
+    let font_px = (canvas.scale() + 1).clamp(2, 4);
+    for cub in &db.cuboids {
+        let at = cub.floor_position();
+        canvas.disc(at, r + 1.0, [0, 0, 0]);
+        canvas.disc(at, r, palette(cub.id as usize));
+        let above = Point2::new(
+            at.x,
+            at.y + (r * 2.2 + 4.0 * font_px as f64) * px_m(grid, &canvas),
+        );
+        canvas.label(
+            above,
+            &cub.id.to_string(),
+            font_px,
+            [0, 0, 0],
+            lighten(palette(cub.id as usize), 0.7),
+        );
+    }
+    canvas
+}
+
+/// Metres per picture pixel.
+fn px_m(grid: &OccupancyGrid, canvas: &Canvas<'_>) -> f64 {
+    grid.resolution / canvas.scale() as f64
+}
+
+fn nearest_candidate(problem: &CoverageProblem, at: Point2<f64>) -> Option<usize> {
+    problem
+        .candidates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (i, (c.position - at).norm()))
+        .filter(|&(_, d)| d < problem.resolution)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}
+
+/// The plan picture's extras: markers drawn and numbered on the path graph.
+pub fn draw_markers(canvas: &mut Canvas<'_>, db: &MarkerDb) {
+    canvas.markers(db);
+    let font_px = canvas.scale().clamp(1, 3);
+    for cub in &db.cuboids {
+        canvas.label(
+            cub.floor_position(),
+            &cub.id.to_string(),
+            font_px,
+            colour::MARKER,
+            [255, 255, 255],
+        );
+    }
+}
+
+/// `markers / bound`, e.g. `1.00 (optimal)` or `1.08`.
+pub fn ratio_text(markers: usize, bound: &LowerBound) -> String {
+    if bound.markers == 0 {
+        return "—".to_string();
+    }
+    let r = markers as f64 / bound.markers as f64;
+    if markers == bound.markers && bound.optimal {
+        format!("{r:.2} (optimal)")
+    } else if markers == bound.markers {
+        format!("{r:.2} (meets the bound)")
+    } else {
+        format!("{r:.2}")
+    }
+}
+
+/// The lower bound as text: `12 (proven optimum)` or `11 (LP 10.4)`.
+pub fn bound_text(bound: &LowerBound) -> String {
+    if bound.optimal {
+        format!("{} (proven optimum)", bound.markers)
+    } else {
+        format!(
+            "{} (LP {:.1}, ILP not finished)",
+            bound.markers, bound.lp_value
+        )
+    }
+}
+
+/// The placement part of the summary, line by line.
+pub fn summary_lines(run: &PlacementRun, plan: &MarkerPlan) -> Vec<String> {
+    let mut out = Vec::new();
+    let chosen = run.placement(plan.algorithm);
+    let name = |a: Algorithm| match a {
+        Algorithm::Paper => "paper",
+        Algorithm::Better => "better",
+    };
+    out.push(format!(
+        "range      {:.2} m (marker side {:.0} mm), {} candidates ({} paper + {} lattice)",
+        plan.range_m,
+        plan.marker_size_m * 1000.0,
+        run.problem.candidates.len(),
+        run.paper_candidates,
+        run.dense_candidates
+    ));
+    out.push(format!(
+        "markers    paper {}, better {}, lower bound {}",
+        run.paper.markers.len(),
+        run.better.markers.len(),
+        bound_text(&run.bound)
+    ));
+    out.push(format!(
+        "ratio      paper/bound {}, better/bound {}",
+        ratio_text(run.paper.markers.len(), &run.bound),
+        ratio_text(run.better.markers.len(), &run.bound)
+    ));
+    out.push(format!(
+        "chosen     {} ({} cuboids, {} faces, {})",
+        name(plan.algorithm),
+        plan.db.cuboids.len(),
+        plan.db.cuboids.iter().map(|c| c.faces.len()).sum::<usize>(),
+        plan.db.dictionary
+    ));
+    out.push(format!(
+        "coverage   {} of {} coverable cells covered ({:.1} %)",
+        chosen.covered_cells,
+        chosen.coverable_cells,
+        100.0 * chosen.covered_cells as f64 / chosen.coverable_cells.max(1) as f64
+    ));
+    if run.paper.coverable_cells < run.better.coverable_cells {
+        out.push(format!(
+            "           the paper's candidates see {} cells fewer than the union of candidates",
+            run.better.coverable_cells - run.paper.coverable_cells
+        ));
+    }
+    let unc = &chosen.uncoverable;
+    if unc.is_empty() {
+        out.push("uncover.   none: every target cell is seen by some candidate".to_string());
+    } else {
+        out.push(format!(
+            "uncover.   {} cells no candidate sees (excluded): {}{}",
+            unc.len(),
+            unc.iter()
+                .take(5)
+                .map(|p| format!("({:.2}, {:.2})", p.x, p.y))
+                .collect::<Vec<_>>()
+                .join(", "),
+            if unc.len() > 5 { ", …" } else { "" }
+        ));
+    }
+    let a = &plan.association;
+    let points = a.nodes.len() + a.edge_points.iter().map(Vec::len).sum::<usize>();
+    out.push(format!(
+        "assoc.     {} of {} path points have a covering marker",
+        a.covered_count(),
+        points
+    ));
+    if !plan.destination_markers.is_empty() {
+        let covering = plan
+            .destination_markers
+            .iter()
+            .filter(|d| d.how == MarkerMatch::Covering)
+            .count();
+        out.push(format!(
+            "dest.      {} of {} destinations covered by their nearest marker",
+            covering,
+            plan.destination_markers.len()
+        ));
+        for d in plan
+            .destination_markers
+            .iter()
+            .filter(|d| d.how != MarkerMatch::Covering)
+        {
+            out.push(format!(
+                "           {}: {:?} marker {}",
+                d.destination,
+                d.how,
+                d.marker.map_or("none".to_string(), |m| m.to_string())
+            ));
+        }
+    }
+    let au = &plan.audit;
+    if au.passed() {
+        out.push(format!(
+            "audit      hand-over passes on all {} edges ({} samples, {:.1} m margin)",
+            au.checked_edges, au.checked_points, au.handover_margin_m
+        ));
+    } else {
+        out.push(format!(
+            "audit      {} hand-over gaps on {} of {} edges ({:.1} m margin):",
+            au.failures.len(),
+            au.failed_edges().len(),
+            au.checked_edges,
+            au.handover_margin_m
+        ));
+        for g in au.failures.iter().take(8) {
+            let what = match g.kind {
+                GapKind::Uncovered => "uncovered".to_string(),
+                GapKind::ShortOverlap { overlap_m } => format!("overlap {overlap_m:.2} m"),
+            };
+            let fix = g
+                .suggestion
+                .map_or("no single marker fixes it".to_string(), |s| {
+                    format!("add a marker at ({:.2}, {:.2})", s.x, s.y)
+                });
+            out.push(format!(
+                "           edge {} at ({:.2}, {:.2}), {:.1}–{:.1} m: {what}; {fix}",
+                g.edge, g.at.x, g.at.y, g.from_m, g.to_m
+            ));
+        }
+        if au.failures.len() > 8 {
+            out.push(format!("           … and {} more", au.failures.len() - 8));
+        }
+    }
+    if let Some(note) = &plan.pages_note {
+        out.push(format!("print      {note}"));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marker_sizes_in_every_unit() {
+        for t in ["20cm", "200mm", "0.2m", "0.2", " 20 cm", "20CM"] {
+            let m = parse_marker_size_m(t).unwrap();
+            assert!((m - 0.2).abs() < 1e-12, "{t}: {m}");
+        }
+        assert!(parse_marker_size_m("20").unwrap_err().contains("20cm"));
+        assert!(parse_marker_size_m("abc").is_err());
+        assert!(parse_marker_size_m("-3cm").is_err());
+        assert_eq!(parse_range_m("4.25").unwrap(), 4.25);
+        assert_eq!(parse_range_m("4.25m").unwrap(), 4.25);
+        assert!(parse_range_m("0").is_err());
+    }
+
+    #[test]
+    fn range_from_size_or_range_or_default() {
+        let mut a = MarkerArgs::default();
+        assert!(a.markers);
+        let (r, s) = a.range_and_size(4.25);
+        assert!((r - 4.25).abs() < 1e-12 && (s - 0.2).abs() < 1e-12);
+        a.marker_size = Some(0.1);
+        assert!((a.range_and_size(4.25).0 - 2.125).abs() < 1e-12);
+        a.range = Some(6.0);
+        assert_eq!(a.range_and_size(4.25).0, 6.0);
+    }
+}
