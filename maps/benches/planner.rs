@@ -1,7 +1,9 @@
-//! Path queries on the 21 000 m² synthetic building (`synth::building_m2`, 5 cm cells).
+//! Path queries on the 21 000 m² synthetic building (`synth::building_m2`, 5 cm cells),
+//! and one far-apart query on each of the other benchmark grids (synthetic offices of
+//! 1000² and 4000² cells, `willow` when `../shared/data` is there).
 //!
 //! `cargo bench -p waymark-maps --bench planner`. Goal: a query between far-apart points
-//! in ≤ 5 ms. Building the planner (once per map) is measured too.
+//! in ≤ 5 ms on the building. Building the planner (once per map) is measured too.
 
 use std::hint::black_box;
 
@@ -123,5 +125,45 @@ fn bench_planner(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_planner);
+/// One query between the free points nearest two opposite corners of each grid.
+fn bench_other_grids(c: &mut Criterion) {
+    let mut grids = vec![
+        ("office1000", synth::office_grid(1000, 1000, 1)),
+        ("office4000", synth::office_grid(4000, 4000, 1)),
+    ];
+    let willow = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/maps/willow/map.yaml");
+    match waymark_maps::ros::load_map(&willow) {
+        Ok(g) => grids.push(("willow", g)),
+        Err(e) => eprintln!("skipping willow: {e}"),
+    }
+    let mut group = c.benchmark_group("planner");
+    for (name, grid) in &grids {
+        let (clear, graph) = skeleton::path_graph(grid, &skeleton::SkeletonConfig::default());
+        let planner = Planner::with_config(grid, &graph, Some(&clear), PlannerConfig::default());
+        let (Some(a), Some(b)) = (
+            near_corner(grid, &clear, 0.5, 0.0, 0.0),
+            near_corner(grid, &clear, 0.5, 1.0, 1.0),
+        ) else {
+            continue;
+        };
+        match planner.plan(a, b) {
+            Ok(r) => eprintln!(
+                "{name}: {:.1} m route, {} waypoints",
+                r.length_m,
+                r.waypoints.len()
+            ),
+            Err(e) => {
+                eprintln!("{name}: query skipped: {e}");
+                continue;
+            }
+        }
+        group.bench_function(format!("plan_{name}_diagonal"), |bench| {
+            bench.iter(|| planner.plan(black_box(a), black_box(b)))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_planner, bench_other_grids);
 criterion_main!(benches);

@@ -74,6 +74,10 @@ use crate::graph::PathGraph;
 use crate::grid::{Cell, OccupancyGrid};
 use crate::route::{Endpoint, PlanError, Route};
 
+/// An alternative graph path longer than this times the best straightened route so far
+/// is skipped without straightening.
+const ALTERNATIVE_SKIP_RATIO: f64 = 1.2;
+
 /// Side of a bucket of the spatial index, metres.
 const BUCKET_M: f64 = 1.0;
 /// Longest piece of polyline indexed as one snap candidate, metres.
@@ -124,7 +128,7 @@ impl Default for PlannerConfig {
             leave_wall_slope: 0.5,
             narrow_clearance_m: 0.3,
             narrow_penalty: 0.25,
-            alternatives: 3,
+            alternatives: 1,
             alternative_penalty: 1.5,
             simplify_rounds: 2,
         }
@@ -599,6 +603,16 @@ impl Planner {
                 Err(e) if k == 0 => return Err(e),
                 Err(_) => break,
             };
+            // An alternative whose graph path is already much longer than the best
+            // straightened route cannot win (straightening shortens a graph path by a
+            // few percent, rarely a fifth), so it is not straightened at all.
+            let raw_m = crate::graph::polyline_length(&dense);
+            if best.as_ref().is_some_and(|(b, ..)| raw_m > *b * ALTERNATIVE_SKIP_RATIO) {
+                for &e in &used {
+                    penalty[e] *= self.config.alternative_penalty.max(1.0);
+                }
+                continue;
+            }
             // One round of simplification per alternative; more only for the winner.
             let profile = self.profile(&dense);
             let waypoints = self.simplify_round(&dense, &profile);
