@@ -736,8 +736,6 @@ impl CoverageProblem {
                 let (x, y) = candidates[k as usize].cell;
                 (y / SPATIAL_STRIP, x, y)
             });
-        }
-        if !watch {
             covers.resize(candidates.len(), Vec::new());
         }
         let mut cells = Vec::with_capacity(LANES);
