@@ -30,7 +30,7 @@
 //! | `destinations[]` | objects | `id` (unique), `name`, `aliases []`, `category` (`room`, `restroom`, `water_fountain`, `exit`, `elevator`, `stairs`, `fire_extinguisher`, `office`, `other`), `position [x, y]`, `approach` (`[x, y]` or null), `pronunciation`, `description` (string or null), `nearest_marker` (cuboid id or null) |
 //! | `markers.dictionary` | string | ArUco dictionary, e.g. `DICT_4X4_50` |
 //! | `markers.marker_length_m` | number | side of every face's black square |
-//! | `markers.cuboids[]` | objects | `id` (unique), `position [x, y, z]`, `half_depth_m`, `faces [{aruco_id, normal_yaw_rad}]` (ArUco ids unique in the bundle) |
+//! | `markers.cuboids[]` | objects | `id` (unique), `position [x, y, z]`, `half_depth_m`, `faces [{aruco_id, normal_yaw_rad}]` (ArUco ids unique in the bundle, unless `markers.id_reuse_separation_m` is set: then faces sharing an id are on cuboids at least that far apart) |
 //! | `placement` | object, may be absent | the marker placement plan ([`PlacementRecord`]); absent (or `null`) when the bundle has none |
 //! | `placement.algorithm` | string | `paper` or `better`, as `placement.placement.algorithm` |
 //! | `placement.range_m` | number | the tracking range the plan was made for, as `placement.placement.range_m` |
@@ -303,6 +303,14 @@ impl MapBundle {
             )));
         }
         let mut aruco = HashSet::new();
+        let reuse = m.id_reuse_separation_m;
+        if let Some(d) = reuse
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(invalid(format!(
+                "id_reuse_separation_m {d} is not a positive distance"
+            )));
+        }
         for c in &m.cuboids {
             let p = c.position;
             let finite = p.x.is_finite()
@@ -314,11 +322,31 @@ impl MapBundle {
                 return Err(invalid(format!("cuboid {} has a non-finite value", c.id)));
             }
             for f in &c.faces {
-                if !aruco.insert(f.aruco_id) {
+                if reuse.is_none() && !aruco.insert(f.aruco_id) {
                     return Err(invalid(format!(
                         "ArUco id {} appears on more than one face",
                         f.aruco_id
                     )));
+                }
+            }
+        }
+        if let Some(d) = reuse {
+            // Faces sharing an id: on one cuboid never, on two cuboids only far apart.
+            let mut by_id: std::collections::HashMap<u32, Vec<(u32, nalgebra::Point2<f64>)>> =
+                std::collections::HashMap::new();
+            for c in &m.cuboids {
+                for f in &c.faces {
+                    let others = by_id.entry(f.aruco_id).or_default();
+                    if let Some((other, _)) = others
+                        .iter()
+                        .find(|(id, p)| *id == c.id || (p - c.floor_position()).norm() < d - 1e-9)
+                    {
+                        return Err(invalid(format!(
+                            "ArUco id {} is on cuboids {other} and {} closer than {d} m",
+                            f.aruco_id, c.id
+                        )));
+                    }
+                    others.push((c.id, c.floor_position()));
                 }
             }
         }
@@ -766,6 +794,7 @@ mod tests {
             },
         ];
         let markers = MarkerDb {
+            id_reuse_separation_m: None,
             dictionary: "DICT_4X4_50".into(),
             marker_length_m: 0.2,
             cuboids: vec![Cuboid {

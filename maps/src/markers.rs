@@ -49,6 +49,12 @@ pub struct MarkerDb {
     pub marker_length_m: f64,
     /// The cuboids.
     pub cuboids: Vec<Cuboid>,
+    /// `None`: every ArUco id appears on one face only. `Some(d)`: a large building
+    /// reuses ids, but two faces with the same id are always at least `d` metres apart
+    /// (more than twice the distance at which a marker can be detected), so the id and
+    /// the wearer's approximate position identify the face ([`MarkerDb::face_near`]).
+    #[serde(default)]
+    pub id_reuse_separation_m: Option<f64>,
 }
 
 impl MarkerDb {
@@ -60,6 +66,25 @@ impl MarkerDb {
                 .find(|f| f.aruco_id == aruco_id)
                 .map(|f| (c, f))
         })
+    }
+
+    /// The face carrying an ArUco id nearest to a floor point (where the wearer is
+    /// believed to be): with reused ids ([`MarkerDb::id_reuse_separation_m`]) the only
+    /// one that can be in view.
+    pub fn face_near(&self, aruco_id: u32, near: Point2<f64>) -> Option<(&Cuboid, &Face)> {
+        self.cuboids
+            .iter()
+            .flat_map(|c| {
+                c.faces
+                    .iter()
+                    .filter(move |f| f.aruco_id == aruco_id)
+                    .map(move |f| (c, f))
+            })
+            .min_by(|a, b| {
+                let da = (a.0.floor_position() - near).norm();
+                let db = (b.0.floor_position() - near).norm();
+                da.total_cmp(&db)
+            })
     }
 
     /// The cuboid with an id.

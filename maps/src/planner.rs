@@ -607,7 +607,10 @@ impl Planner {
             // straightened route cannot win (straightening shortens a graph path by a
             // few percent, rarely a fifth), so it is not straightened at all.
             let raw_m = crate::graph::polyline_length(&dense);
-            if best.as_ref().is_some_and(|(b, ..)| raw_m > *b * ALTERNATIVE_SKIP_RATIO) {
+            if best
+                .as_ref()
+                .is_some_and(|(b, ..)| raw_m > *b * ALTERNATIVE_SKIP_RATIO)
+            {
                 for &e in &used {
                     penalty[e] *= self.config.alternative_penalty.max(1.0);
                 }

@@ -418,6 +418,7 @@ mod tests {
             grid.set((50, y), OCCUPIED);
         }
         let markers = MarkerDb {
+            id_reuse_separation_m: None,
             dictionary: "DICT_4X4_50".into(),
             marker_length_m: 0.2,
             cuboids: vec![Cuboid {

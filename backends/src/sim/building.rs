@@ -437,6 +437,7 @@ fn markers() -> MarkerDb {
         })
         .collect();
     MarkerDb {
+        id_reuse_separation_m: None,
         dictionary: "DICT_4X4_50".to_owned(),
         marker_length_m: MARKER_LENGTH_M,
         cuboids,

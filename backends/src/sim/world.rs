@@ -164,6 +164,7 @@ mod tests {
         SimWorld::new(
             g,
             MarkerDb {
+                id_reuse_separation_m: None,
                 dictionary: "DICT_4X4_50".into(),
                 marker_length_m: 0.2,
                 cuboids: vec![cub(1, 2.0), cub(2, 4.0), cub(3, 7.0)],

@@ -335,6 +335,7 @@ mod tests {
 
     fn db(points: &[(u32, f64, f64)]) -> MarkerDb {
         MarkerDb {
+            id_reuse_separation_m: None,
             dictionary: "DICT_4X4_50".into(),
             marker_length_m: 0.2,
             cuboids: points

@@ -519,6 +519,7 @@ mod tests {
 
     fn db(xs: &[f64]) -> MarkerDb {
         MarkerDb {
+            id_reuse_separation_m: None,
             dictionary: "DICT_4X4_50".into(),
             marker_length_m: 0.2,
             cuboids: xs

@@ -40,14 +40,23 @@ pub struct FaceConfig {
     /// default 0.135 m makes a 27 cm cube, a 20 cm marker with its one-module quiet zone.
     pub half_depth_m: f64,
     /// A cuboid is in a corridor when the sight across its main axis is shorter than
-    /// this on both sides.
+    /// this on both sides together, twice this value.
     pub corridor_sight_m: f64,
     /// Sight is cast at most this far (the tracking range is a good value).
     pub sight_cap_m: f64,
     /// Number of axes tried for the main axis, evenly spread over 180° from the grid's
     /// x axis; a multiple of 2 keeps the grid's y axis among them (default 8: 22.5°).
     pub axes: usize,
+    /// When a building has more faces than the largest dictionary has ids, ids are
+    /// reused, but only between cuboids at least this far apart (default: twice the
+    /// paper's cut-off distance at which a 20 cm marker is still detected, 2 × 8.35 m),
+    /// so no two faces with one id can ever be in view together.
+    pub id_reuse_separation_m: f64,
 }
+
+/// The paper's cut-off distance per metre of marker side (20 cm → 8.35 m): beyond it a
+/// marker is not even detected.
+pub const CUTOFF_RANGE_PER_MARKER_M: f64 = 41.75;
 
 impl Default for FaceConfig {
     fn default() -> Self {
@@ -58,6 +67,7 @@ impl Default for FaceConfig {
             corridor_sight_m: 1.5,
             sight_cap_m: super::tracking_range_m(0.20),
             axes: 8,
+            id_reuse_separation_m: 2.0 * CUTOFF_RANGE_PER_MARKER_M * 0.20,
         }
     }
 }
@@ -68,7 +78,7 @@ impl Default for FaceConfig {
 pub enum FacesError {
     /// More faces than the largest 4×4 dictionary has ids.
     #[error(
-        "{faces} marker faces on {cuboids} cuboids need more ids than the largest 4×4 ArUco dictionary has (DICT_4X4_1000: 1000 ids); place fewer cuboids (a longer range, larger markers) or split the building"
+        "{faces} marker faces on {cuboids} cuboids need more ids than the largest 4×4 ArUco dictionary has (DICT_4X4_1000: 1000 ids), even reusing ids between distant cuboids; place fewer cuboids (a longer range, larger markers) or split the building"
     )]
     TooManyFaces {
         /// Faces needed.
@@ -181,7 +191,7 @@ pub fn face_layout(grid: &OccupancyGrid, at: Point2<f64>, cfg: &FaceConfig) -> F
     let quarter = (axes / 4).max(1);
     let score = |k: usize| {
         let w = width(k);
-        if k % quarter == 0 {
+        if k.is_multiple_of(quarter) {
             w
         } else {
             w * (1.0 + OFF_GRID_MARGIN)
@@ -253,26 +263,51 @@ pub fn marker_db(
     });
     let layouts: Vec<FaceLayout> = order.iter().map(|&p| face_layout(grid, p, cfg)).collect();
     let faces: usize = layouts.iter().map(FaceLayout::face_count).sum();
-    let dictionary = dictionary_for_faces(faces, order.len())?;
-    let mut next_id = 0u32;
+    let ids = if faces <= max_faces() {
+        // Every face its own id, in order.
+        let mut next = 0u32;
+        layouts
+            .iter()
+            .map(|l| {
+                (0..l.face_count())
+                    .map(|_| {
+                        next += 1;
+                        next - 1
+                    })
+                    .collect::<Vec<u32>>()
+            })
+            .collect::<Vec<_>>()
+    } else {
+        reuse_ids(&order, &layouts, cfg.id_reuse_separation_m)
+    };
+    let reused = faces > max_faces();
+    let highest = ids
+        .iter()
+        .flatten()
+        .copied()
+        .max()
+        .map_or(0, |m| m as usize + 1);
+    let dictionary =
+        dictionary_for_faces(highest, order.len()).map_err(|_| FacesError::TooManyFaces {
+            faces,
+            cuboids: order.len(),
+        })?;
     let cuboids = order
         .iter()
         .zip(&layouts)
+        .zip(&ids)
         .enumerate()
-        .map(|(i, (p, layout))| Cuboid {
+        .map(|(i, ((p, layout), ids))| Cuboid {
             id: i as u32,
             position: Point3::new(p.x, p.y, cfg.hanging_height_m),
             half_depth_m: cfg.half_depth_m,
             faces: layout
                 .normal_yaws()
                 .into_iter()
-                .map(|normal_yaw_rad| {
-                    let aruco_id = next_id;
-                    next_id += 1;
-                    Face {
-                        aruco_id,
-                        normal_yaw_rad,
-                    }
+                .zip(ids)
+                .map(|(normal_yaw_rad, &aruco_id)| Face {
+                    aruco_id,
+                    normal_yaw_rad,
                 })
                 .collect(),
         })
@@ -281,7 +316,59 @@ pub fn marker_db(
         dictionary: dictionary.to_owned(),
         marker_length_m: cfg.marker_length_m,
         cuboids,
+        id_reuse_separation_m: reused.then_some(cfg.id_reuse_separation_m),
     })
+}
+
+/// Ids for the faces of cuboids at `positions` (in order) such that two faces with the
+/// same id are on cuboids at least `separation_m` apart: greedy colouring, each cuboid
+/// taking the lowest ids its neighbours within the separation do not use.
+fn reuse_ids(
+    positions: &[Point2<f64>],
+    layouts: &[FaceLayout],
+    separation_m: f64,
+) -> Vec<Vec<u32>> {
+    let sep = separation_m.max(1e-3);
+    let key = |p: &Point2<f64>| ((p.x / sep).floor() as i64, (p.y / sep).floor() as i64);
+    let mut buckets: std::collections::HashMap<(i64, i64), Vec<usize>> =
+        std::collections::HashMap::new();
+    let mut out: Vec<Vec<u32>> = Vec::with_capacity(positions.len());
+    for (i, (p, layout)) in positions.iter().zip(layouts).enumerate() {
+        let (kx, ky) = key(p);
+        let mut used: Vec<u32> = Vec::new();
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for &j in buckets
+                    .get(&(kx + dx, ky + dy))
+                    .map(Vec::as_slice)
+                    .unwrap_or(&[])
+                {
+                    if (positions[j] - p).norm() < sep {
+                        used.extend_from_slice(&out[j]);
+                    }
+                }
+            }
+        }
+        used.sort_unstable();
+        used.dedup();
+        let mut ids = Vec::with_capacity(layout.face_count());
+        let mut candidate = 0u32;
+        let mut u = 0;
+        while ids.len() < layout.face_count() {
+            while u < used.len() && used[u] < candidate {
+                u += 1;
+            }
+            if u < used.len() && used[u] == candidate {
+                candidate += 1;
+                continue;
+            }
+            ids.push(candidate);
+            candidate += 1;
+        }
+        out.push(ids);
+        buckets.entry((kx, ky)).or_default().push(i);
+    }
+    out
 }
 
 /// [`marker_db`] for the cuboids of a placement.
@@ -395,6 +482,42 @@ mod tests {
     }
 
     #[test]
+    fn large_buildings_reuse_ids_only_far_apart() {
+        // 600 cuboids 5 m apart in a 125 m × 125 m hall: 2400 faces > 1000 ids.
+        let hall = OccupancyGrid::new(250, 250, 0.5, [0.0, 0.0], FREE);
+        let cfg = FaceConfig::default();
+        let pts: Vec<Point2<f64>> = (0..600)
+            .map(|i| Point2::new(2.5 + 5.0 * (i % 25) as f64, 2.5 + 5.0 * (i / 25) as f64))
+            .collect();
+        let db = marker_db(&hall, &pts, &cfg).unwrap();
+        assert_eq!(db.id_reuse_separation_m, Some(cfg.id_reuse_separation_m));
+        let faces: Vec<(u32, Point2<f64>)> = db
+            .cuboids
+            .iter()
+            .flat_map(|c| {
+                c.faces
+                    .iter()
+                    .map(move |f| (f.aruco_id, c.floor_position()))
+            })
+            .collect();
+        assert!(faces.len() > 1000);
+        assert!(faces.iter().all(|(id, _)| *id < 1000));
+        for (i, (a, pa)) in faces.iter().enumerate() {
+            for (b, pb) in &faces[i + 1..] {
+                if a == b && pa != pb {
+                    assert!(
+                        (pa - pb).norm() >= cfg.id_reuse_separation_m,
+                        "id {a} at {pa} and {pb}"
+                    );
+                }
+            }
+        }
+        // The face near a position is the one in view there.
+        let (c, _) = db.face_near(faces[0].0, faces[0].1).unwrap();
+        assert_eq!(c.floor_position(), faces[0].1);
+    }
+
+    #[test]
     fn dictionary_grows_with_the_faces_and_stops_at_1000() {
         let hall = OccupancyGrid::new(400, 400, 0.1, [0.0, 0.0], FREE);
         let cfg = FaceConfig {
@@ -413,7 +536,16 @@ mod tests {
         assert_eq!(dict(26).as_deref(), Ok("DICT_4X4_250"));
         assert_eq!(dict(63).as_deref(), Ok("DICT_4X4_1000"));
         assert_eq!(dict(250).as_deref(), Ok("DICT_4X4_1000")); // 1000
-        let err = marker_db(&hall, &pts(251), &cfg);
+        // 251 cuboids in 30 m × 9 m reuse ids beyond the 1000 (they are up to 30 m
+        // apart); with a separation longer than the hall none can be reused: an error.
+        assert!(
+            marker_db(&hall, &pts(251), &cfg).is_ok_and(|db| db.id_reuse_separation_m.is_some())
+        );
+        let no_reuse = FaceConfig {
+            id_reuse_separation_m: 1000.0,
+            ..cfg
+        };
+        let err = marker_db(&hall, &pts(251), &no_reuse);
         assert_eq!(
             err,
             Err(FacesError::TooManyFaces {

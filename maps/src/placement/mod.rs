@@ -24,13 +24,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::grid::Cell;
 
-pub mod coverage;
-pub mod paper;
-pub mod better;
-pub mod bound;
 pub mod association;
 pub mod audit;
+pub mod better;
+pub mod bound;
+pub mod coverage;
 pub mod faces;
+pub mod paper;
 pub mod print;
 
 pub use coverage::{CoverageProblem, PlacementError};

@@ -436,6 +436,7 @@ mod tests {
 
     fn db() -> MarkerDb {
         MarkerDb {
+            id_reuse_separation_m: None,
             dictionary: "DICT_4X4_50".into(),
             marker_length_m: 0.2,
             cuboids: vec![
