@@ -1,6 +1,6 @@
 //! Benchmarks of the whole marker-placement preparation: EDT (clearance map), skeleton
-//! and path graph, the paper's placement plus ours ([`better::prepare`]), and the lower
-//! bound ([`bound::lower_bound`]).
+//! and path graph, the paper's placement plus ours ([`better::prepare`]), the lower
+//! bound ([`bound::lower_bound`]), faces, association and the hand-over audit.
 //!
 //! Grids: `tuw-warehouse032` and `willow` from `../shared/data` (skipped when absent)
 //! and the 21 000 m² synthetic building. Small sample sizes: one iteration takes
@@ -16,7 +16,9 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use waymark_maps::edt::clearance_map;
 use waymark_maps::grid::OccupancyGrid;
 use waymark_maps::placement::PlacementConfig;
-use waymark_maps::placement::{better, bound};
+use waymark_maps::placement::audit::{self, AuditConfig};
+use waymark_maps::placement::faces::{self, FaceConfig};
+use waymark_maps::placement::{association, better, bound};
 use waymark_maps::ros::load_map;
 use waymark_maps::skeleton::{SkeletonConfig, path_graph};
 use waymark_maps::synth::building_m2;
@@ -56,14 +58,22 @@ fn bench(c: &mut Criterion) {
         group.bench_function("lower_bound", |b| {
             b.iter(|| bound::lower_bound(black_box(&prep.problem), &cfg))
         });
-        group.bench_function("whole (EDT + skeleton + placement + bound)", |b| {
-            b.iter(|| {
-                let (cm, graph) = path_graph(black_box(&grid), &skel);
-                let prep = better::prepare(&grid, &cm, &cfg).ok();
-                let lb = prep.as_ref().map(|p| bound::lower_bound(&p.problem, &cfg));
-                (graph, lb)
-            })
-        });
+        group.bench_function(
+            "whole (EDT + skeleton + placement + bound + faces + association + audit)",
+            |b| {
+                b.iter(|| {
+                    let (cm, graph) = path_graph(black_box(&grid), &skel);
+                    let prep = better::prepare(&grid, &cm, &cfg).ok()?;
+                    let lb = bound::lower_bound(&prep.problem, &cfg);
+                    let db =
+                        faces::marker_db_for(&grid, &prep.better.markers, &FaceConfig::default())
+                            .ok()?;
+                    let assoc = association::associate(&grid, &graph, &db, cfg.range_m);
+                    let report = audit::audit(&grid, &cm, &graph, &db, &AuditConfig::default());
+                    Some((lb, assoc.covered_count(), report.failures.len()))
+                })
+            },
+        );
         group.finish();
     }
 }

@@ -32,7 +32,7 @@
 //! > `o` visible ⇔ `o` free ∧ `a` visible ∧ every cell of the rest free,
 //!
 //! since the three parts make up the whole closed segment. Whether a cell of one
-//! segment is on another is the exact integer test [`on_segment`] (a cell inside the
+//! segment is on another is the exact integer test `on_segment` (a cell inside the
 //! segment's bounding box meets it iff `2 |dx·by − dy·bx| ≤ |dx| + |dy|`).
 //!
 //! The pass is pure boolean AND, so [`Visibility`] runs it for up to [`LANES`] = 64
