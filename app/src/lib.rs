@@ -6,6 +6,7 @@
 pub mod config;
 pub mod demo;
 pub mod font;
+pub mod map_cmd;
 pub mod place;
 pub mod plan;
 pub mod render;

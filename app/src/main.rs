@@ -3,7 +3,7 @@
 //! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
 //! every device (real or simulated) in `waymark-backends`.
 
-use waymark::{config, demo, plan, sweep};
+use waymark::{config, demo, map_cmd, plan, sweep};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -56,6 +56,13 @@ enum Command {
     /// The paper's experiment: markers against tracking range, for both algorithms and
     /// the lower bound. Prints a Markdown table; writes sweep.md and sweep.png.
     Sweep(sweep::SweepArgs),
+
+    /// Build an occupancy map from a CARMEN laser log with corrected poses (gzip), as
+    /// the paper's mapping with known poses: 20 cells/m, ranges clipped to 3.5 m.
+    ///
+    /// Writes map.yaml + map.pgm (ROS map_server) and map.png into --out, and prints a
+    /// summary (scans, skipped corrupt lines, rejected pose jumps, map size, time).
+    Map(map_cmd::MapArgs),
 }
 
 fn main() -> ExitCode {
@@ -65,6 +72,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => demo::run(&cfg, &args),
         Command::Plan(args) => plan::run(&cfg, &args),
         Command::Sweep(args) => sweep::run(&cfg, &args),
+        Command::Map(args) => map_cmd::run(&args),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,

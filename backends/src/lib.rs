@@ -5,6 +5,7 @@
 //!
 //! | module | trait | backends |
 //! |---|---|---|
+//! | [`laser`] | [`laser::Laser`]: 2D range scans | `hokuyo` (URG-04LX, SCIP 2.0), `sim` |
 //! | [`localizer`] | [`localizer::Localizer`]: timestamped poses from markers | `sim` (aruco: not in this build yet) |
 //! | [`store`] | [`store::MapStore`]: save, load and list map bundles | `dir` (embedded default) |
 //!
@@ -17,6 +18,7 @@
 //! `tracing` and never installs a subscriber.
 #![deny(missing_docs)]
 
+pub mod laser;
 pub mod localizer;
 pub mod sim;
 pub mod store;
