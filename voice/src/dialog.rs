@@ -667,16 +667,7 @@ impl Dialog {
                 }
                 Ok(_) => {}
                 Err(_) => {
-                    let place = self.place(&destination_id);
-                    self.reset_activity();
-                    self.say(
-                        Prompt::NoRoute {
-                            target: Target::Place(place),
-                        },
-                        Mode::Always,
-                        out,
-                    );
-                    self.state = State::Ready;
+                    self.route_failed(&destination_id, out);
                     self.say(Prompt::WhereTo, Mode::Always, out);
                 }
             },
@@ -698,16 +689,7 @@ impl Dialog {
                     }
                     Ok(_) => {}
                     Err(_) => {
-                        let place = self.place(&destination_id);
-                        self.reset_activity();
-                        self.say(
-                            Prompt::NoRoute {
-                                target: Target::Place(place),
-                            },
-                            Mode::Always,
-                            out,
-                        );
-                        self.state = State::Ready;
+                        self.route_failed(&destination_id, out);
                         out.push(Action::Finished);
                     }
                 }
@@ -976,6 +958,20 @@ impl Dialog {
             Some(Instruction::Arrive) | None => self.last_prompt.clone(),
         };
         self.say(prompt.unwrap_or(Prompt::WhereTo), Mode::Always, out);
+    }
+
+    /// No route to `destination_id`: say so calmly and be ready for a new request.
+    fn route_failed(&mut self, destination_id: &str, out: &mut Vec<Action>) {
+        let place = self.place(destination_id);
+        self.reset_activity();
+        self.say(
+            Prompt::NoRoute {
+                target: Target::Place(place),
+            },
+            Mode::Always,
+            out,
+        );
+        self.state = State::Ready;
     }
 
     fn where_am_i(&mut self, out: &mut Vec<Action>) {

@@ -489,7 +489,6 @@ impl<'g> Visibility<'g> {
         let g = self.grid;
         let t = &self.table;
         let (w, h) = (g.width as i64, g.height as i64);
-        let (r, side) = (t.radius, t.side);
         self.batch.clear();
         self.batch.extend_from_slice(&from[..from.len().min(LANES)]);
         // Free flags of the disk around every candidate; the outside of the grid is
@@ -500,19 +499,10 @@ impl<'g> Visibility<'g> {
             if !g.is_free((x, y)) {
                 continue;
             }
-            let (cx, cy) = (x as i64, y as i64);
             let bit = 1u64 << k;
-            for (j, &hw) in t.half.iter().enumerate() {
-                let y = cy + j as i64 - r;
-                if y < 0 || y >= h {
-                    continue;
-                }
-                let hw = i64::from(hw);
-                // The candidate is inside the grid, so lo ≤ cx < hi.
-                let (lo, hi) = ((cx - hw).max(0), (cx + hw + 1).min(w));
-                let start = j * side + (lo - cx + r) as usize;
-                let row = &mut self.free[start..start + (hi - lo) as usize];
-                let src = &g.data[(y * w + lo) as usize..(y * w + hi) as usize];
+            for (grid_start, win_start, len) in disk_rows(t, w, h, (x, y)) {
+                let row = &mut self.free[win_start..win_start + len];
+                let src = &g.data[grid_start..grid_start + len];
                 for (m, &v) in row.iter_mut().zip(src) {
                     *m |= bit & 0u64.wrapping_sub(u64::from(is_free_value(v)));
                 }
@@ -546,21 +536,11 @@ impl<'g> Visibility<'g> {
         let g = self.grid;
         let t = &self.table;
         let (w, h) = (g.width as i64, g.height as i64);
-        let (cx, cy) = (x as i64, y as i64);
-        if cx >= w || cy >= h {
+        if x as i64 >= w || y as i64 >= h {
             return;
         }
-        let (r, side) = (t.radius, t.side);
-        for (j, &hw) in t.half.iter().enumerate() {
-            let y = cy + j as i64 - r;
-            if y < 0 || y >= h {
-                continue;
-            }
-            let hw = i64::from(hw);
-            let (lo, hi) = ((cx - hw).max(0), (cx + hw + 1).min(w));
-            let start = j * side + (lo - cx + r) as usize;
-            let row = &self.vis[start..start + (hi - lo) as usize];
-            let first = (y * w + lo) as usize;
+        for (first, win_start, len) in disk_rows(t, w, h, (x, y)) {
+            let row = &self.vis[win_start..win_start + len];
             for (i, &m) in row.iter().enumerate() {
                 if (m >> k) & 1 != 0 {
                     f(first + i);
@@ -568,6 +548,34 @@ impl<'g> Visibility<'g> {
             }
         }
     }
+}
+
+/// The rows of the disk around a candidate cell `(x, y)` (inside a `w × h` grid),
+/// clipped to the grid: `(linear index of the row's first grid cell, its index in the
+/// candidate's window, cells in the row)`. The one place where disk rows meet the grid,
+/// for loading free flags and for reading visible cells back.
+fn disk_rows(
+    t: &RayTable,
+    w: i64,
+    h: i64,
+    (x, y): Cell,
+) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+    let (cx, cy) = (x as i64, y as i64);
+    let (r, side) = (t.radius, t.side);
+    t.half.iter().enumerate().filter_map(move |(j, &hw)| {
+        let y = cy + j as i64 - r;
+        if y < 0 || y >= h {
+            return None;
+        }
+        let hw = i64::from(hw);
+        // The candidate is inside the grid, so lo ≤ cx < hi.
+        let (lo, hi) = ((cx - hw).max(0), (cx + hw + 1).min(w));
+        Some((
+            (y * w + lo) as usize,
+            j * side + (lo - cx + r) as usize,
+            (hi - lo) as usize,
+        ))
+    })
 }
 
 /// Appends to `out` the indices (into the target list) of the targets visible from
