@@ -13,7 +13,9 @@
 //! |---|---|---|
 //! | `hokuyo` | SCIP 2.0 driver for the URG-04LX over a serial port (USB CDC) | [`hokuyo`] |
 //! | `sim` | ray casting against the ground-truth grid of the simulated world | [`sim`] |
+//! | `carmen` | replay of a CARMEN log (`FLASER`/`ROBOTLASER1`, poses corrected) | [`carmen`] |
 
+pub mod carmen;
 pub mod hokuyo;
 pub mod sim;
 
@@ -21,6 +23,7 @@ use std::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
+pub use carmen::{CarmenLaser, CarmenLaserConfig};
 pub use hokuyo::{HokuyoConfig, HokuyoLaser};
 pub use sim::{SimLaser, SimLaserConfig};
 
@@ -197,6 +200,23 @@ pub enum LaserError {
         #[source]
         source: std::io::Error,
     },
+    /// A recorded log cannot be replayed (missing, unreadable, corrupt gzip, no scans).
+    /// Retrying does not help: fix the file or the path.
+    #[error("cannot replay the laser log {path}: {reason}")]
+    Replay {
+        /// The log's path.
+        path: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A replayed log has no more scans. [`Laser::reconnect`] rewinds it.
+    #[error("the laser log {path} has ended after {scans} scans")]
+    EndOfLog {
+        /// The log's path.
+        path: String,
+        /// Scans in the log.
+        scans: usize,
+    },
     /// Any other I/O error on the port. Retrying may help.
     #[error("I/O error on the laser's serial port {port}")]
     Io {
@@ -227,6 +247,8 @@ pub enum LaserConfig {
     Hokuyo(HokuyoConfig),
     /// The simulated laser (always available).
     Sim(SimLaserConfig),
+    /// A CARMEN log replayed (always available).
+    Carmen(CarmenLaserConfig),
 }
 
 impl Default for LaserConfig {
@@ -237,7 +259,8 @@ impl Default for LaserConfig {
 
 impl LaserConfig {
     /// Opens the configured backend. The sim backend needs the simulated world and body
-    /// (`sim`); the hokuyo backend ignores it, opens the port and does the handshake.
+    /// (`sim`); the hokuyo backend ignores it, opens the port and does the handshake; the
+    /// carmen backend reads and parses the log.
     pub fn open(&self, sim: Option<&SimContext>) -> Result<Box<dyn Laser>, LaserError> {
         match self {
             Self::Hokuyo(config) => Ok(Box::new(HokuyoLaser::open(config.clone())?)),
@@ -247,6 +270,7 @@ impl LaserConfig {
                 })?;
                 Ok(Box::new(SimLaser::new(sim.clone(), config.clone())?))
             }
+            Self::Carmen(config) => Ok(Box::new(CarmenLaser::open(config.clone())?)),
         }
     }
 }
