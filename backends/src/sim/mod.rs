@@ -8,10 +8,14 @@
 
 pub mod building;
 pub mod lab;
+pub mod survey;
 pub mod walker;
 pub mod world;
 
 pub use building::{SimBuilding, demo_building, start_pose};
 pub use lab::{lab_building, lab_start_pose};
+pub use survey::{
+    SurveyConfig, SurveyError, SurveyRecording, SurveyRoute, demo_route, lab_route, record,
+};
 pub use walker::{Walker, WalkerCommand, WalkerConfig};
 pub use world::{Body, SharedBody, SimContext, SimWorld};
