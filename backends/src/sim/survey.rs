@@ -22,8 +22,9 @@
 //! cuboid, at first the nearest one in sight of the start. When, at a frame, another
 //! cuboid in sight is `handover_margin_m` (20 cm) nearer than the reference (or the
 //! reference is out of sight), the operator stops the robot for `transition_s`
-//! (1.5 s): the turret looks at the new cuboid, back at the old one, then at the new
-//! one again, for a third of the stop each, and a [`Transition`] is recorded; then the
+//! (1.5 s): the turret looks at the old cuboid for the first half of the stop and at
+//! the new one for the second (both are seen in both halves when they fit in the
+//! image), and a [`Transition`] is recorded; then the
 //! new cuboid is the reference. Passing an earlier cuboid again on the way back makes a
 //! transition to it too: a loop closure for the solver.
 //!
@@ -185,7 +186,9 @@ pub struct SurveyConfig {
     pub handover_margin_m: f64,
     /// Tracking range, metres; `None` takes it from the marker size (4.25 m for 20 cm).
     pub tracking_range_m: Option<f64>,
-    /// Largest angle between a face's normal and the view of it, degrees (default 60).
+    /// Largest angle between a face's normal and the view of it, degrees (default 65: a
+    /// 20 cm face 1.5 m away still spans about 80 px at 65°, and the lab's aisles keep
+    /// the robot only 0.9 m beside the cuboids).
     pub max_view_angle_deg: f64,
     /// Image width, pixels (default 1920).
     pub image_width_px: u32,
@@ -193,7 +196,7 @@ pub struct SurveyConfig {
     pub image_height_px: u32,
     /// Horizontal field of view, degrees (default 70).
     pub horizontal_fov_deg: f64,
-    /// Fastest turret slew per axis, degrees per second (default 360).
+    /// Fastest turret slew per axis, degrees per second (default 400, a hobby servo's).
     pub turret_rate_deg_s: f64,
     /// σ of the turret's pointing error per axis, degrees (default 0.5).
     pub pointing_sigma_deg: f64,
@@ -217,11 +220,11 @@ impl Default for SurveyConfig {
             transition_s: 1.5,
             handover_margin_m: 0.2,
             tracking_range_m: None,
-            max_view_angle_deg: 60.0,
+            max_view_angle_deg: 65.0,
             image_width_px: 1920,
             image_height_px: 1080,
             horizontal_fov_deg: 70.0,
-            turret_rate_deg_s: 360.0,
+            turret_rate_deg_s: 400.0,
             pointing_sigma_deg: 0.5,
             noise: FaceNoise::default(),
             rig: RigGeometry::default(),
@@ -606,12 +609,15 @@ pub fn record(
         // The turret slews towards its target.
         let target = match stop {
             Some(s) => {
-                let third = ((tick - s.start_tick) * 3) / stop_ticks.max(1);
-                if third == 1 { s.from } else { s.to }
+                if (tick - s.start_tick) * 2 < stop_ticks {
+                    s.from
+                } else {
+                    s.to
+                }
             }
             None => reference,
         };
-        if tick % frame_every == 0 {
+        if tick.is_multiple_of(frame_every) {
             pointing_error = (
                 gauss(&mut rng) * pointing_sigma,
                 gauss(&mut rng) * pointing_sigma,
@@ -622,14 +628,14 @@ pub fn record(
             tilt = slew(tilt, q + pointing_error.1, slew_step);
         }
 
-        if tick % scan_every == 0 {
+        if tick.is_multiple_of(scan_every) {
             body.set(Body { pose, stamp_s: t });
             out.scans.push(laser.scan().map_err(SurveyError::Laser)?);
         }
 
         let at = position(&pose);
         let visible = world.visible_cuboids(at, range_m);
-        if tick % frame_every == 0 {
+        if tick.is_multiple_of(frame_every) {
             out.frame_stamps_s.push(t);
             observe(
                 &mut out.observations,
@@ -647,15 +653,15 @@ pub fn record(
             if stop.is_none() {
                 let d_ref = visible.iter().find(|v| v.0 == reference).map(|v| v.1);
                 let other = visible.iter().find(|v| v.0 != reference);
-                if let Some(&(id, d)) = other {
-                    if d_ref.is_none_or(|r| d + cfg.handover_margin_m <= r) {
-                        stop = Some(Stop {
-                            start_tick: tick,
-                            end_tick: tick + stop_ticks,
-                            from: reference,
-                            to: id,
-                        });
-                    }
+                if let Some(&(id, d)) = other
+                    && d_ref.is_none_or(|r| d + cfg.handover_margin_m <= r)
+                {
+                    stop = Some(Stop {
+                        start_tick: tick,
+                        end_tick: tick + stop_ticks,
+                        from: reference,
+                        to: id,
+                    });
                 }
             }
         }
@@ -948,6 +954,10 @@ mod tests {
     #[test]
     fn demo_recording_covers_the_building() {
         let (b, r) = demo();
+        // The demo building's two-face cuboids hang over the corridors' centre lines, 5 m
+        // apart: passing under one, the robot sees neither face (both beyond 65°) and
+        // the neighbours are beyond 4.25 m, a blind stretch of about 1.4 m per cuboid.
+        // About 73% of frames see a face; the lab, built for it, sees more than 95%.
         check_recording(b, &demo_route(), r, 0.7);
     }
 
