@@ -5,6 +5,7 @@
 
 pub mod config;
 pub mod demo;
+pub mod eval_cmd;
 pub mod font;
 pub mod map_cmd;
 pub mod place;

@@ -3,7 +3,7 @@
 //! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
 //! every device (real or simulated) in `waymark-backends`.
 
-use waymark::{config, demo, map_cmd, plan, sweep};
+use waymark::{config, demo, eval_cmd, map_cmd, plan, sweep};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -63,6 +63,14 @@ enum Command {
     /// Writes map.yaml + map.pgm (ROS map_server) and map.png into --out, and prints a
     /// summary (scans, skipped corrupt lines, rejected pose jumps, map size, time).
     Map(map_cmd::MapArgs),
+
+    /// Evaluate a built map against a ground-truth map as the paper (after Yagfarov et
+    /// al. 2018): threshold (unknown → free), thin to one cell, align with 2D ICP, then
+    /// ADNN and RMSE (cells and metres), and the ATE of a trajectory if given.
+    ///
+    /// Prints a summary (or one JSON object with --json) and writes overlay.png into
+    /// --out (default: the built map's folder): truth black, aligned built map red.
+    Eval(eval_cmd::EvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -73,6 +81,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => plan::run(&cfg, &args),
         Command::Sweep(args) => sweep::run(&cfg, &args),
         Command::Map(args) => map_cmd::run(&args),
+        Command::Eval(args) => eval_cmd::run(&args),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -295,42 +295,14 @@ mod tests {
         assert!(s.free_cells > s.occupied_cells);
     }
 
-    /// Lattice cells (column, row on the world lattice) of the occupied cells of a grid.
-    fn occupied_lattice(g: &OccupancyGrid) -> Vec<(i64, i64)> {
-        let ox = (g.origin[0] / g.resolution).round() as i64;
-        let oy = (g.origin[1] / g.resolution).round() as i64;
-        (0..g.data.len())
-            .filter(|&i| g.data[i] == 100)
-            .map(|i| (ox + (i % g.width) as i64, oy + (i / g.width) as i64))
-            .collect()
-    }
-
-    /// Mean distance (cells) from each cell of `a` to the nearest cell of `b`.
-    fn adnn_cells(a: &[(i64, i64)], b: &[(i64, i64)]) -> f64 {
-        let all = a.iter().chain(b);
-        let x0 = all.clone().map(|c| c.0).min().unwrap();
-        let y0 = all.clone().map(|c| c.1).min().unwrap();
-        let x1 = all.clone().map(|c| c.0).max().unwrap();
-        let y1 = all.map(|c| c.1).max().unwrap();
-        let (w, h) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
-        let mut occ = vec![false; w * h];
-        for &(x, y) in b {
-            occ[(y - y0) as usize * w + (x - x0) as usize] = true;
-        }
-        let d2 = waymark_maps::edt::squared_edt(&occ, w, h);
-        let sum: f64 = a
-            .iter()
-            .map(|&(x, y)| f64::from(d2[(y - y0) as usize * w + (x - x0) as usize]).sqrt())
-            .sum();
-        sum / a.len() as f64
-    }
-
     /// The issue's self-consistency check: the map from the even scans against the map
-    /// from the odd scans. The poses are corrected and shared, so both maps are in the
-    /// same frame; no ICP is needed (identity alignment: an upper bound on the aligned
-    /// ADNN).
+    /// from the odd scans, through the whole evaluation of `waymark_maps::eval`
+    /// (threshold at 65, Guo–Hall thinning, global ICP, ADNN even → odd). The poses are
+    /// corrected and shared, so ICP must find (nearly) the identity.
     #[test]
     fn even_and_odd_scan_maps_agree() {
+        use waymark_maps::eval::{EvalConfig, evaluate};
+        use waymark_maps::pose::heading;
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/carmen");
         for name in ["aces", "intel", "csail", "freiburg-079", "orebro"] {
             let path = dir.join(format!("{name}-corrected.log.gz"));
@@ -353,18 +325,38 @@ mod tests {
             let cfg = MappingConfig::default();
             let even = build_map(&half(0), cfg).unwrap().to_occupancy_grid();
             let odd = build_map(&half(1), cfg).unwrap().to_occupancy_grid();
-            let (e, o) = (occupied_lattice(&even), occupied_lattice(&odd));
-            let adnn = 0.5 * (adnn_cells(&e, &o) + adnn_cells(&o, &e));
+            let e = evaluate(&even, &odd, &EvalConfig::default()).unwrap();
+            let t = e.truth_from_built;
+            let icp = e.icp.as_ref().unwrap();
             println!(
-                "{name}: even/odd ADNN {adnn:.3} cells ({} / {} occupied)",
-                e.len(),
-                o.len()
+                "{name}: even → odd ADNN {:.3} cells, RMSE {:.3} cells; odd → even ADNN {:.3} cells; \
+                 ICP ({:.3} m, {:.3} m, {:.3}°), {} iterations, {:.1} % inliers; {} / {} points",
+                e.forward.adnn_cells(),
+                e.forward.rmse_cells(),
+                e.reverse.adnn_cells(),
+                t.translation.x,
+                t.translation.y,
+                heading(&t).to_degrees(),
+                icp.iterations,
+                icp.inlier_fraction * 100.0,
+                e.forward.points,
+                e.reverse.points
             );
+            assert!(
+                t.translation.vector.norm() < 0.1 && heading(&t).abs() < 0.01,
+                "{name}: ICP moved the shared frame: {t}"
+            );
+            assert!(e.warnings.is_empty(), "{name}: {:?}", e.warnings);
             // orebro has only 237 scans about a metre apart, so with the 3.5 m clip each
-            // half sees walls the other never does (measured 1.67 cells); the issue's
-            // 1.5-cell bar holds for the four densely sampled logs.
+            // half sees walls the other never does: measured 1.86 cells even → odd after
+            // thinning and ICP (1.67 cells symmetric, unthinned, without ICP). The
+            // issue's 1.5-cell bar holds for the four densely sampled logs.
             let bar = if name == "orebro" { 2.0 } else { 1.5 };
-            assert!(adnn <= bar, "{name}: ADNN {adnn} cells");
+            assert!(
+                e.forward.adnn_cells() <= bar,
+                "{name}: ADNN {} cells",
+                e.forward.adnn_cells()
+            );
         }
     }
 }

@@ -125,10 +125,7 @@ pub type Association = (Vec<(Point2<f64>, Point2<f64>)>, usize);
 /// Pairs of positions `(estimate, truth)`: the truth is interpolated linearly at each
 /// estimate stamp; estimates outside the truth's time span are skipped (their number
 /// is returned second). The truth need not be sorted.
-pub fn associate(
-    estimate: &[StampedPose],
-    truth: &[StampedPose],
-) -> Association {
+pub fn associate(estimate: &[StampedPose], truth: &[StampedPose]) -> Association {
     let mut truth: Vec<StampedPose> = truth
         .iter()
         .filter(|p| p.t_s.is_finite())
