@@ -632,6 +632,12 @@ pub fn solve(
             None => counts.unknown_aruco += 1,
         }
     }
+    if counts.unknown_aruco > 0 {
+        tracing::debug!(
+            skipped = counts.unknown_aruco,
+            "survey: observations of ArUco ids on no template"
+        );
+    }
     if seen.is_empty() {
         return Err(SurveyError::NoKnownObservations {
             unknown: counts.unknown_aruco,
@@ -1302,6 +1308,11 @@ mod tests {
         assert_eq!(r.counts.sighting_edges, 1);
         assert_eq!(r.counts.ignored, 0);
         assert!(r.pose_graph.final_cost < 1e-12);
+        assert_eq!(r.trajectory_smoothed.len(), r.trajectory_raw.len());
+        for (a, b) in r.trajectory_smoothed.iter().zip(&r.trajectory_refined) {
+            assert_eq!(a.0, b.0);
+            assert!(close(&a.1, &b.1, 1e-9, 1e-9), "noise-free: refined = chain");
+        }
         // The robot at 0.1 s saw two faces of A: one raw sample.
         assert_eq!(
             r.trajectory_raw.iter().filter(|(t, _)| *t == 0.1).count(),
@@ -1412,14 +1423,15 @@ mod tests {
         println!("{name}");
         println!(
             "seed | chain pos mean/max (m), heading mean/max (°) | refined pos mean/max (m), \
-             heading mean/max (°) | raw robot p95 (m) | edges (trans, co-obs, sighting) | LM iters"
+             heading mean/max (°) | trajectory RMS chain/refined (m) | raw robot p95 (m) | \
+             edges (trans, co-obs, sighting) | LM iters"
         );
         for seed in seeds {
             let (_, r, d) = loop_drift(scenario, seed, &cfg).unwrap();
             assert_eq!(r.counts.loop_closures, 1);
             assert_eq!(r.counts.cuboids, scenario.cuboids);
             println!(
-                "{seed:4} | {:.3} {:.3} {:.2} {:.2} | {:.3} {:.3} {:.2} {:.2} | {:.3} | {} {} {} | {}",
+                "{seed:4} | {:.3} {:.3} {:.2} {:.2} | {:.3} {:.3} {:.2} {:.2} | {:.3} {:.3} | {:.3} | {} {} {} | {}",
                 d.chain.mean_position_m,
                 d.chain.max_position_m,
                 d.chain.mean_heading_rad.to_degrees(),
@@ -1428,6 +1440,8 @@ mod tests {
                 d.refined.max_position_m,
                 d.refined.mean_heading_rad.to_degrees(),
                 d.refined.max_heading_rad.to_degrees(),
+                d.trajectory_chain_rms_m,
+                d.trajectory_refined_rms_m,
                 d.raw_robot_p95_m,
                 r.counts.transition_edges,
                 r.counts.co_observation_edges,
@@ -1437,6 +1451,20 @@ mod tests {
             drifts.push(d);
         }
         let (chain, refined) = mean_drift(&drifts);
+        let wins = drifts
+            .iter()
+            .filter(|d| d.refined.max_position_m < d.chain.max_position_m)
+            .count();
+        let traj = |pick: fn(&synthetic::LoopDrift) -> f64| {
+            drifts.iter().map(pick).sum::<f64>() / drifts.len() as f64
+        };
+        println!(
+            "refined max position error below the chain's in {wins} of {} seeds; mean \
+             trajectory RMS chain {:.3} m, refined {:.3} m",
+            drifts.len(),
+            traj(|d| d.trajectory_chain_rms_m),
+            traj(|d| d.trajectory_refined_rms_m),
+        );
         println!(
             "mean of {} seeds | {:.3} {:.3} {:.2} {:.2} | {:.3} {:.3} {:.2} {:.2}",
             drifts.len(),

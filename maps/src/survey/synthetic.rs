@@ -117,6 +117,11 @@ pub struct LoopDrift {
     pub chain: DriftStats,
     /// After the pose graph.
     pub refined: DriftStats,
+    /// Root mean square position error of the smoothed robot trajectory localized from
+    /// the chain's cuboids (anchor-aligned, against the truth), metres.
+    pub trajectory_chain_rms_m: f64,
+    /// The same from the refined cuboids.
+    pub trajectory_refined_rms_m: f64,
     /// 95th percentile of the raw robot position error, measured against the truth
     /// through the *true* cuboid poses, metres: the per-frame noise the paper's ±15 cm
     /// describes.
@@ -401,7 +406,35 @@ pub fn loop_drift(
         .get((errors.len() as f64 * 0.95) as usize)
         .copied()
         .unwrap_or(0.0);
+    let trajectory_rms = |db: &MarkerDb, trajectory: &[(f64, Pose2)]| {
+        let (Some(ta), Some(ea)) = (
+            survey.truth.cuboid(result.anchor_cuboid),
+            db.cuboid(result.anchor_cuboid),
+        ) else {
+            return f64::NAN;
+        };
+        let align = cuboid_floor_pose(ta) * cuboid_floor_pose(ea).inverse();
+        let mut sum = 0.0;
+        let mut count = 0usize;
+        for (t, p) in trajectory {
+            if let Ok(k) = survey
+                .truth_trajectory
+                .binary_search_by(|(s, _)| s.total_cmp(t))
+            {
+                let d = (align * p).translation.vector
+                    - survey.truth_trajectory[k].1.translation.vector;
+                sum += d.norm_squared();
+                count += 1;
+            }
+        }
+        (sum / count.max(1) as f64).sqrt()
+    };
     let drift = LoopDrift {
+        trajectory_chain_rms_m: trajectory_rms(&result.markers_chain, &result.trajectory_smoothed),
+        trajectory_refined_rms_m: trajectory_rms(
+            &result.markers_refined,
+            &result.trajectory_refined,
+        ),
         seed,
         chain: marker_errors(&survey.truth, &result.markers_chain, result.anchor_cuboid),
         refined: marker_errors(&survey.truth, &result.markers_refined, result.anchor_cuboid),
