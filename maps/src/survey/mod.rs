@@ -583,8 +583,23 @@ struct Node {
 /// taken in order of `start_s`; each must start from the tracked cuboid and see both
 /// cuboids during its stop (`start_s ..= end_s`). A transition to an already-mapped
 /// cuboid (a loop closure) keeps that cuboid's first pose for tracking and adds an edge.
-/// Co-observations of a transition's two cuboids during its stop are not made into
-/// edges (the transition already uses those frames).
+///
+/// Pose-graph edges (nodes are the mapped cuboids, the anchor fixed):
+/// - one per transition: `from⁻¹ · to` = (mean robot pose under `from`) · (mean pose of
+///   `to` seen from the robot), its covariance from the two sample spreads
+///   ([`SurveyConfig::nominal_sigma_m`] and the shrinkage around it) compounded;
+/// - one per pair of cuboids co-observed (faces in frames with the same `stamp_s`), from
+///   `camera_from_face_a⁻¹ · camera_from_face_b` alone; frames of a transition's two
+///   cuboids during its stop are left to the transition (no double counting);
+/// - one per (tracking run, tracked cuboid, other cuboid) for sightings of any other
+///   mapped cuboid (mapped before or after) while tracking one, through the robot's raw
+///   pose interpolated at the frame ([`pose_at`] within the run, never across a gap
+///   longer than [`SurveyConfig::max_gap_s`]; without a fresh pose the sighting is
+///   ignored). Observations already used by a transition or a co-observation are not
+///   reused.
+///
+/// Sightings of cuboids that never got a pose (no transition to them) are counted as
+/// ignored. Heights are not refined: both databases carry the chain's heights.
 pub fn solve(
     templates: &[CuboidTemplate],
     observations: &[FaceObservation],
