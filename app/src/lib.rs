@@ -8,6 +8,7 @@ pub mod demo;
 pub mod eval_cmd;
 pub mod font;
 pub mod map_cmd;
+pub mod map_sim;
 pub mod place;
 pub mod plan;
 pub mod render;

@@ -57,11 +57,18 @@ enum Command {
     /// the lower bound. Prints a Markdown table; writes sweep.md and sweep.png.
     Sweep(sweep::SweepArgs),
 
-    /// Build an occupancy map from a CARMEN laser log with corrected poses (gzip), as
-    /// the paper's mapping with known poses: 20 cells/m, ranges clipped to 3.5 m.
+    /// Build an occupancy map with known poses, as the paper's mapping: 20 cells/m,
+    /// ranges clipped to 3.5 m.
     ///
-    /// Writes map.yaml + map.pgm (ROS map_server) and map.png into --out, and prints a
-    /// summary (scans, skipped corrupt lines, rejected pose jumps, map size, time).
+    /// --carmen LOG.gz replays a CARMEN laser log with corrected poses; it writes
+    /// map.yaml + map.pgm (ROS map_server) and map.png into --out and prints a summary
+    /// (scans, skipped corrupt lines, rejected pose jumps, map size, time).
+    ///
+    /// --sim [demo|lab|both] drives the simulated mapping robot through a simulated site
+    /// (turret and marker observations with the paper's noise, simulated URG-04LX),
+    /// surveys the markers (the paper's chain of transitions and our pose graph), maps,
+    /// and evaluates against the ground truth (ADNN, RMSE, ATE); it writes the maps, the
+    /// marker database, trajectories, overlay.png per site and summary.md into --out.
     Map(map_cmd::MapArgs),
 
     /// Evaluate a built map against a ground-truth map as the paper (after Yagfarov et

@@ -1,10 +1,16 @@
-//! `waymark map --carmen LOG.gz --out DIR`: builds an occupancy map from a CARMEN log
-//! with corrected poses (the paper's mapping with known poses: 20 cells/m, 3.5 m clip)
-//! and writes `map.yaml` + `map.pgm` (ROS `map_server`) and `map.png`.
+//! `waymark map`: builds an occupancy map with known poses (the paper's mapping: 20
+//! cells/m, 3.5 m clip) and writes `map.yaml` + `map.pgm` (ROS `map_server`) and
+//! `map.png`.
 //!
-//! The log is read and decompressed here; parsing, preprocessing, ray tracing and the
-//! export live in `waymark-maps` (`carmen`, `scan`, `mapping`). Everything is computed
-//! before the first file is written, so a bad input leaves nothing half-written.
+//! - `--carmen LOG.gz`: a CARMEN log with corrected poses, replayed through the `carmen`
+//!   laser backend (`waymark_backends::laser::carmen`: corrupt lines skipped and
+//!   counted).
+//! - `--sim [demo|lab|both]`: the simulated mapping run with the survey solver and the
+//!   paper's evaluation ([`crate::map_sim`]).
+//!
+//! Preprocessing, ray tracing and the export live in `waymark-maps` (`scan`, `mapping`).
+//! Everything is computed before the first file is written, so a bad input leaves
+//! nothing half-written.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -12,21 +18,29 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
-use waymark_maps::carmen::{self, CarmenLog};
+use waymark_backends::laser::{CarmenLaser, CarmenLaserConfig};
+use waymark_maps::carmen::CarmenLog;
 use waymark_maps::grid::OccupancyGrid;
 use waymark_maps::mapping::{Integration, Mapper, MappingConfig, MappingStats};
 use waymark_maps::ros;
+use waymark_maps::scan::Scan2;
 
+use crate::map_sim::{self, SimSite};
 use crate::plan::write_atomic;
 use crate::render::Canvas;
 
 /// Arguments of `waymark map`.
 #[derive(Args, Debug, Clone)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["carmen", "sim"])))]
 pub struct MapArgs {
-    /// A CARMEN log (gzip), e.g. `../shared/data/carmen/aces-corrected.log.gz`.
+    /// A CARMEN log (gzip or text), e.g. `../shared/data/carmen/aces-corrected.log.gz`.
     #[arg(long)]
-    pub carmen: PathBuf,
-    /// Where to write map.yaml, map.pgm and map.png.
+    pub carmen: Option<PathBuf>,
+    /// The simulated mapping run on a simulated site (`demo`, `lab` or `both`, the
+    /// default), with the marker survey and the evaluation against the ground truth.
+    #[arg(long, value_enum, num_args = 0..=1, default_missing_value = "both")]
+    pub sim: Option<SimSite>,
+    /// Where to write the maps.
     #[arg(long)]
     pub out: PathBuf,
     /// Map resolution, cells per metre (the paper: 20).
@@ -35,6 +49,27 @@ pub struct MapArgs {
     /// Laser ranges beyond this are free space up to it, metres (the paper: 3.5).
     #[arg(long, default_value_t = 3.5)]
     pub clip_m: f32,
+    /// Seed of the simulated run's noise (`--sim`).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+impl MapArgs {
+    /// The mapping settings from the arguments.
+    pub fn mapping_config(&self) -> anyhow::Result<MappingConfig> {
+        if !(self.cells_per_m.is_finite() && self.cells_per_m > 0.0) {
+            bail!("--cells-per-m must be positive");
+        }
+        if !(self.clip_m.is_finite() && self.clip_m > 0.0) {
+            bail!("--clip-m must be positive");
+        }
+        let mut cfg = MappingConfig {
+            resolution_m: 1.0 / self.cells_per_m,
+            ..MappingConfig::default()
+        };
+        cfg.preprocess.clip_m = self.clip_m;
+        Ok(cfg)
+    }
 }
 
 /// What a mapping run did.
@@ -143,33 +178,53 @@ pub fn build_map(log: &CarmenLog, cfg: MappingConfig) -> anyhow::Result<Mapper> 
     Ok(mapper)
 }
 
-/// Runs `waymark map` and returns what it did (also printed by [`run`]).
+/// Integrates every scan of a replayed log into a map, with the log's poses (the
+/// laser's: the mount is already in them).
+pub fn build_map_from_replay(
+    laser: &mut CarmenLaser,
+    cfg: MappingConfig,
+) -> anyhow::Result<Mapper> {
+    let mut mapper = Mapper::new(cfg)?;
+    while let Some((scan, world_from_laser, line)) = laser.next_posed() {
+        let stamp_s = scan.stamp_s;
+        let scan = Scan2 {
+            angle_min_rad: scan.angle_min_rad,
+            angle_increment_rad: scan.angle_increment_rad,
+            ranges_m: scan.ranges_m,
+        };
+        match mapper.integrate(&scan, &world_from_laser, stamp_s) {
+            Ok(Integration::RejectedJump { distance_m, .. }) => {
+                tracing::warn!(line, distance_m, "pose jump: scan rejected");
+            }
+            Ok(_) => {}
+            Err(e) => tracing::warn!(line, "scan not integrated: {e}"),
+        }
+    }
+    Ok(mapper)
+}
+
+/// Runs `waymark map --carmen` and returns what it did (also printed by [`run`]).
 pub fn map_carmen(args: &MapArgs) -> anyhow::Result<MapSummary> {
-    if !(args.cells_per_m.is_finite() && args.cells_per_m > 0.0) {
-        bail!("--cells-per-m must be positive");
-    }
+    let Some(path) = &args.carmen else {
+        bail!("--carmen LOG is required");
+    };
+    let cfg = args.mapping_config()?;
     let t0 = Instant::now();
-    let bytes = read_gzip(&args.carmen)?;
-    let text = String::from_utf8_lossy(&bytes);
-    let log = carmen::parse_log(&text);
+    let mut laser = CarmenLaser::open(CarmenLaserConfig {
+        path: path.clone(),
+        realtime: false,
+    })?;
     let parse_time = t0.elapsed();
-    if log.scans.is_empty() {
-        bail!(
-            "{} has no laser scans (FLASER or ROBOTLASER1 lines); {} corrupt laser lines",
-            args.carmen.display(),
-            log.skipped.len()
-        );
-    }
-    for s in log.skipped.iter().take(5) {
+    for s in laser.skipped_lines().iter().take(5) {
         tracing::warn!(line = s.line, "skipped corrupt laser line: {}", s.reason);
     }
-    let mut cfg = MappingConfig {
-        resolution_m: 1.0 / args.cells_per_m,
-        ..MappingConfig::default()
-    };
-    cfg.preprocess.clip_m = args.clip_m;
+    let (scans, skipped_lines, ignored_lines) = (
+        laser.len(),
+        laser.skipped_lines().len(),
+        laser.ignored_lines(),
+    );
     let t1 = Instant::now();
-    let mapper = build_map(&log, cfg)?;
+    let mapper = build_map_from_replay(&mut laser, cfg)?;
     let integrate_time = t1.elapsed();
     let grid = mapper.to_occupancy_grid();
     if grid.is_empty() {
@@ -185,9 +240,9 @@ pub fn map_carmen(args: &MapArgs) -> anyhow::Result<MapSummary> {
     let occupied_cells = grid.data.iter().filter(|&&v| v == 100).count();
     let free_cells = grid.data.iter().filter(|&&v| v == 0).count();
     Ok(MapSummary {
-        scans: log.scans.len(),
-        skipped_lines: log.skipped.len(),
-        ignored_lines: log.ignored_lines,
+        scans,
+        skipped_lines,
+        ignored_lines,
         stats: mapper.stats(),
         grid,
         occupied_cells,
@@ -201,6 +256,10 @@ pub fn map_carmen(args: &MapArgs) -> anyhow::Result<MapSummary> {
 
 /// `waymark map`: builds the map and prints the summary.
 pub fn run(args: &MapArgs) -> anyhow::Result<()> {
+    if let Some(site) = args.sim {
+        map_sim::run(site, &args.out, args.seed, &args.mapping_config()?)?;
+        return Ok(());
+    }
     let summary = map_carmen(args)?;
     println!("{summary}");
     Ok(())
@@ -210,26 +269,31 @@ pub fn run(args: &MapArgs) -> anyhow::Result<()> {
 mod tests {
     use super::*;
     use std::io::Write;
+    use waymark_maps::carmen;
 
     fn args(carmen: PathBuf, out: PathBuf) -> MapArgs {
         MapArgs {
-            carmen,
+            carmen: Some(carmen),
+            sim: None,
             out,
             cells_per_m: 20.0,
             clip_m: 3.5,
+            seed: 1,
         }
     }
 
     #[test]
-    fn missing_and_non_gzip_files_are_clear_errors_and_write_nothing() {
+    fn missing_corrupt_and_empty_logs_are_clear_errors_and_write_nothing() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out");
         let e = map_carmen(&args(dir.path().join("nope.log.gz"), out.clone())).unwrap_err();
         assert!(format!("{e:#}").contains("cannot read"), "{e:#}");
+        // A plain-text log is read as text; this one has only a corrupt laser line.
         let plain = dir.path().join("plain.log");
-        std::fs::write(&plain, "FLASER 3 1 2 3 0 0 0 0 0 0 1 h 1\n").unwrap();
+        std::fs::write(&plain, "# text\nFLASER 3 1 2\n").unwrap();
         let e = map_carmen(&args(plain, out.clone())).unwrap_err();
-        assert!(format!("{e:#}").contains("not a gzip file"), "{e:#}");
+        assert!(format!("{e:#}").contains("no laser scans"), "{e:#}");
+        assert!(format!("{e:#}").contains("1 corrupt"), "{e:#}");
         let truncated = dir.path().join("bad.log.gz");
         std::fs::write(&truncated, [0x1f, 0x8b, 8, 0, 1, 2, 3]).unwrap();
         let e = map_carmen(&args(truncated, out.clone())).unwrap_err();

@@ -3,9 +3,12 @@
 //! Modules:
 //! - `demo`: the simulated walk from "take me to room 104" to arrival, and its safety.
 //! - `plan`: `waymark plan` on real public maps (skips without `../shared/data`).
+//! - `mapping`: the simulated mapping run (`waymark map --sim`) on both sites: survey,
+//!   maps, the paper's evaluation, the pose graph against the chain, bad arguments.
 //! - `placement`: marker placement on the demo building: outputs, 100 % coverage by a
 //!   brute-force line of sight, `bound ≤ better ≤ paper`, bad input, the sweep.
 
 mod demo;
+mod mapping;
 mod placement;
 mod plan;

@@ -59,6 +59,7 @@ pub struct CarmenLaser {
     config: CarmenLaserConfig,
     scans: Vec<CarmenScan>,
     skipped: Vec<SkippedLine>,
+    ignored_lines: usize,
     next: usize,
     info: LaserInfo,
     last_stamp_s: f64,
@@ -104,6 +105,7 @@ impl CarmenLaser {
             config,
             scans: log.scans,
             skipped: log.skipped,
+            ignored_lines: log.ignored_lines,
             next: 0,
             info,
             last_stamp_s: f64::NEG_INFINITY,
@@ -116,6 +118,11 @@ impl CarmenLaser {
     /// The laser lines of the log skipped as corrupt.
     pub fn skipped_lines(&self) -> &[SkippedLine] {
         &self.skipped
+    }
+
+    /// Lines of the log that are not laser messages (other messages, comments).
+    pub fn ignored_lines(&self) -> usize {
+        self.ignored_lines
     }
 
     /// Scans in the log (replayed or not).
