@@ -24,6 +24,7 @@ pub mod mapping;
 pub mod markers;
 pub mod placement;
 pub mod planner;
+pub mod pointing;
 pub mod pose;
 pub mod ros;
 pub mod route;
