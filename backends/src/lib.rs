@@ -22,3 +22,4 @@ pub mod laser;
 pub mod localizer;
 pub mod sim;
 pub mod store;
+pub mod tracker;

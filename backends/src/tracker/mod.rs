@@ -1,0 +1,636 @@
+//! The marker tracker: pose from ArUco face observations, the turret kept on the
+//! nearest cuboid, a search sweep when markers are lost, and a self-healing map.
+//!
+//! Pure and clocked by stamps: no threads, no devices. Each camera frame, the caller
+//! passes the frame's time and the faces detected in it ([`FaceObservation`]: a
+//! detection plus the turret's pan and tilt at that frame) to
+//! [`MarkerTracker::observe`], which answers with a [`TrackerOutput`]: the pose to
+//! publish (if any), the turret command and the status. The OpenCV glue (camera,
+//! detector, serial turret) feeds it from outside.
+//!
+//! * **Pose** from each observation whose face is in the database, by composing frames
+//!   ([`world_from_base_observed`]) and projecting to the floor; several faces in one
+//!   frame are all fused.
+//! * **Smoothing** by a constant-velocity Kalman filter ([`filter`]) with range-dependent
+//!   measurement noise and a χ² gate; re-initialised after a gap of `reinit_gap_s`, or
+//!   when `reinit_after_frames` consecutive frames are all outside the gate (a hand-over
+//!   jump that persists).
+//! * **Keeping the nearest marker in view** ([`select`]): the tracked cuboid is kept
+//!   until another comes `handover_margin_m` closer; the turret points at its face most
+//!   facing the wearer ([`pointing::aim`]) from the filtered pose.
+//! * **Search** ([`sweep`]): after `lost_after_s` without an accepted measurement the
+//!   status is [`TrackerStatus::Searching`], no pose is published and the turret sweeps
+//!   360° at one or more tilt rows, starting toward the last known marker.
+//! * **Self-healing map** ([`health`]): faces seen where the database says they are not
+//!   become [`Suspect`]s and are excluded from localization until
+//!   [`MarkerTracker::confirm`] or [`MarkerTracker::accept_moved`]; a cuboid with a
+//!   suspect face is no longer chosen for the turret.
+//!
+//! A published pose carries the stamp of the measurement it was updated with (the
+//! camera frame's time), so its age is known; none older than `max_age_s` is ever
+//! published, and [`MarkerTracker::latest`] applies the same limit later.
+
+pub mod filter;
+pub mod health;
+pub mod select;
+pub mod sweep;
+
+use nalgebra::{Point2, Point3};
+use serde::{Deserialize, Serialize};
+use waymark_maps::angle;
+use waymark_maps::markers::{Cuboid, MarkerDb, world_from_face};
+use waymark_maps::pointing;
+use waymark_maps::pose::{Pose2, Pose3, PoseEstimate, heading, lift, pose2, project_to_floor};
+use waymark_maps::survey::{
+    FaceObservation, RigGeometry, base_from_camera, world_from_base_observed,
+};
+
+pub use filter::{FilterConfig, NoiseModel, PoseFilter, Update};
+pub use health::{HealthConfig, MapHealth, Suspect, Verdict};
+pub use sweep::{SweepConfig, SweepPattern, SweepStep};
+
+use crate::localizer::sim::tracking_range_m;
+
+/// Settings of the [`MarkerTracker`] (all have defaults).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrackerConfig {
+    /// The tracked cuboid is kept until another comes this much closer, metres
+    /// (default 0.2, the paper's hysteresis).
+    pub handover_margin_m: f64,
+    /// Cuboids farther than this are not tracked, metres; `None` takes the tracking
+    /// range of the database's marker size (4.25 m for 20 cm markers).
+    pub tracking_range_m: Option<f64>,
+    /// Without an accepted measurement for this long, the tracker searches, seconds
+    /// (default 0.3).
+    pub lost_after_s: f64,
+    /// No pose older than this is published, seconds (default 0.5).
+    pub max_age_s: f64,
+    /// After a gap this long the filter restarts at the next measurement, seconds
+    /// (default 1.0).
+    pub reinit_gap_s: f64,
+    /// Consecutive frames whose measurements are all outside the gate before the filter
+    /// restarts at the newest of them (default 6).
+    pub reinit_after_frames: u32,
+    /// The Kalman filter.
+    pub filter: FilterConfig,
+    /// The search sweep.
+    pub sweep: SweepConfig,
+    /// The map health checks.
+    pub health: HealthConfig,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            handover_margin_m: 0.2,
+            tracking_range_m: None,
+            lost_after_s: 0.3,
+            max_age_s: 0.5,
+            reinit_gap_s: 1.0,
+            reinit_after_frames: 6,
+            filter: FilterConfig::default(),
+            sweep: SweepConfig::default(),
+            health: HealthConfig::default(),
+        }
+    }
+}
+
+/// What the tracker is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "state", rename_all = "snake_case")]
+pub enum TrackerStatus {
+    /// No marker seen yet and not searching yet (before the first frame).
+    Starting,
+    /// This frame gave an accepted measurement; the turret holds `cuboid`.
+    Tracking {
+        /// The cuboid kept in view.
+        cuboid: u32,
+    },
+    /// No accepted measurement this frame, but one within `lost_after_s`: the turret
+    /// keeps pointing at `cuboid` from the predicted pose; no pose is published.
+    Coasting {
+        /// The cuboid kept in view.
+        cuboid: u32,
+        /// The time of the last accepted measurement, seconds.
+        since_s: f64,
+    },
+    /// No marker for `lost_after_s`: the turret sweeps; no pose is published.
+    Searching {
+        /// When the search began, seconds.
+        since_s: f64,
+    },
+}
+
+/// Where to point the turret.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TurretCommand {
+    /// Pan, radians in `(−π, π]`, counter-clockwise from the base's forward x (the
+    /// turret backend maps it to the firmware's 10°..350°).
+    pub pan_rad: f64,
+    /// Tilt, radians, positive up (the turret backend clamps it).
+    pub tilt_rad: f64,
+    /// The sweep step, while searching.
+    pub sweep: Option<SweepStep>,
+}
+
+/// What happened in one frame, as plain counters and flags.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrackerFlags {
+    /// Measurements fused into the filter.
+    pub fused: usize,
+    /// Measurements outside the χ² gate.
+    pub outliers_rejected: usize,
+    /// Observations older than `max_age_s` or older than the filter, dropped.
+    pub stale_dropped: usize,
+    /// Observations of ids not in the database.
+    pub unknown_ids: usize,
+    /// Observations of suspect faces, not used for localization.
+    pub excluded: usize,
+    /// The filter (re)started this frame.
+    pub reinitialised: bool,
+    /// The tracked cuboid changed this frame (not counting the first acquisition).
+    pub handed_over: bool,
+    /// Faces that became suspect this frame, as ArUco ids.
+    pub new_suspects: Vec<u32>,
+    /// Two cuboids in this frame disagree with the database and nothing tells which is
+    /// right (no confident filter, no third cuboid); neither is excluded.
+    pub map_inconsistent: bool,
+}
+
+/// The tracker's answer to one frame.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrackerOutput {
+    /// The frame's time, seconds.
+    pub frame_stamp_s: f64,
+    /// The pose to publish, if this frame updated it (never while searching or stale).
+    pub pose: Option<PoseEstimate>,
+    /// Age of `pose` at the frame's time, seconds.
+    pub pose_age_s: Option<f64>,
+    /// The turret command.
+    pub turret: TurretCommand,
+    /// The status after this frame.
+    pub status: TrackerStatus,
+    /// What happened.
+    pub flags: TrackerFlags,
+}
+
+/// One usable observation, resolved against the database.
+#[derive(Clone, Copy, Debug)]
+struct Measurement {
+    cuboid: u32,
+    aruco_id: u32,
+    stamp_s: f64,
+    floor: Pose2,
+    range_m: f64,
+    observation: FaceObservation,
+    expected: Pose3,
+}
+
+/// The marker tracker (see the module docs).
+#[derive(Clone, Debug)]
+pub struct MarkerTracker {
+    db: MarkerDb,
+    rig: RigGeometry,
+    cfg: TrackerConfig,
+    range_m: f64,
+    filter: Option<PoseFilter>,
+    last_accepted_s: Option<f64>,
+    tracked: Option<u32>,
+    search: Option<(f64, SweepPattern)>,
+    rejected_streak: u32,
+    last_published: Option<PoseEstimate>,
+    health: MapHealth,
+    command: TurretCommand,
+    status: TrackerStatus,
+}
+
+impl MarkerTracker {
+    /// A tracker for the cuboids of `db` seen by a camera on `rig`.
+    pub fn new(db: MarkerDb, rig: RigGeometry, cfg: TrackerConfig) -> Self {
+        let range_m = cfg
+            .tracking_range_m
+            .unwrap_or_else(|| tracking_range_m(db.marker_length_m));
+        Self {
+            health: MapHealth::new(cfg.health),
+            range_m,
+            db,
+            rig,
+            cfg,
+            filter: None,
+            last_accepted_s: None,
+            tracked: None,
+            search: None,
+            rejected_streak: 0,
+            last_published: None,
+            command: TurretCommand {
+                pan_rad: 0.0,
+                tilt_rad: 0.0,
+                sweep: None,
+            },
+            status: TrackerStatus::Starting,
+        }
+    }
+
+    /// The marker database in use (changed by [`MarkerTracker::accept_moved`]).
+    pub fn db(&self) -> &MarkerDb {
+        &self.db
+    }
+
+    /// The status after the last frame.
+    pub fn status(&self) -> TrackerStatus {
+        self.status
+    }
+
+    /// The cuboid kept in view, if any.
+    pub fn tracked(&self) -> Option<u32> {
+        self.tracked
+    }
+
+    /// The filter, if running.
+    pub fn filter(&self) -> Option<&PoseFilter> {
+        self.filter.as_ref()
+    }
+
+    /// The last published pose if it is no older than `max_age_s` at `now_s` and the
+    /// tracker is not searching.
+    pub fn latest(&self, now_s: f64) -> Option<PoseEstimate> {
+        if matches!(self.status, TrackerStatus::Searching { .. }) {
+            return None;
+        }
+        self.last_published
+            .filter(|p| p.age_s(now_s) <= self.cfg.max_age_s)
+    }
+
+    /// The faces excluded from localization, with their evidence, sorted.
+    pub fn suspects(&self) -> Vec<Suspect> {
+        self.health.suspects()
+    }
+
+    /// The operator confirms that the faces with `aruco_id` are where the database says:
+    /// they are re-admitted. Returns whether any was suspect.
+    pub fn confirm(&mut self, aruco_id: u32) -> bool {
+        self.health.confirm(aruco_id) > 0
+    }
+
+    /// The operator accepts that the cuboid carrying suspect face `aruco_id` was moved:
+    /// the whole cuboid is moved in the database by the floor motion (translation and
+    /// yaw) that takes the face's database pose to where it was seen, and its faces are
+    /// re-admitted. Returns the updated cuboid, or `None` if no such face is suspect.
+    ///
+    /// This is for a moved cuboid; for swapped labels (two ids exchanged) the operator
+    /// should re-survey or fix the database, as moving either cuboid would be wrong.
+    pub fn accept_moved(&mut self, aruco_id: u32) -> Option<Cuboid> {
+        let s = self
+            .health
+            .suspects()
+            .into_iter()
+            .find(|s| s.aruco_id == aruco_id)?;
+        let motion = project_to_floor(&(s.observed_world_from_face * s.expected.inverse()));
+        let dyaw = heading(&motion);
+        let e = s.expected.translation.vector;
+        let o = s.observed_world_from_face.translation.vector;
+        let cuboid = self.db.cuboids.iter_mut().find(|c| c.id == s.cuboid)?;
+        let rel = Point2::new(cuboid.position.x - e.x, cuboid.position.y - e.y);
+        let rotated = nalgebra::Rotation2::new(dyaw) * rel;
+        cuboid.position = Point3::new(
+            o.x + rotated.x,
+            o.y + rotated.y,
+            cuboid.position.z + (o.z - e.z),
+        );
+        for f in &mut cuboid.faces {
+            f.normal_yaw_rad = angle::normalize(f.normal_yaw_rad + dyaw);
+        }
+        let updated = cuboid.clone();
+        self.health.forget_cuboid(s.cuboid);
+        Some(updated)
+    }
+
+    fn resolve(&self, o: &FaceObservation) -> Option<Measurement> {
+        let (cuboid, face) = if self.db.id_reuse_separation_m.is_some() {
+            let near = self.filter.as_ref()?.pose();
+            self.db
+                .face_near(o.aruco_id, Point2::from(near.translation.vector))?
+        } else {
+            self.db.face(o.aruco_id)?
+        };
+        let expected = world_from_face(cuboid, face);
+        let floor = project_to_floor(&world_from_base_observed(o, &expected, &self.rig));
+        Some(Measurement {
+            cuboid: cuboid.id,
+            aruco_id: o.aruco_id,
+            stamp_s: o.stamp_s,
+            floor,
+            range_m: o.camera_from_face.translation.vector.norm(),
+            observation: *o,
+            expected,
+        })
+    }
+
+    /// The face's world pose seen from a reference base pose.
+    fn seen_face(&self, reference: &Pose2, m: &Measurement) -> Pose3 {
+        lift(reference, 0.0)
+            * base_from_camera(&self.rig, m.observation.pan_rad, m.observation.tilt_rad)
+            * m.observation.camera_from_face
+    }
+
+    fn poses_agree(&self, a: &Pose2, b: &Pose2) -> bool {
+        let h = &self.cfg.health;
+        (a.translation.vector - b.translation.vector).norm() <= h.residual_m
+            && angle::difference(heading(a), heading(b)).abs().to_degrees() <= h.residual_deg
+    }
+
+    /// The reference base pose for checking `m`: the confident filter's prediction, or
+    /// the agreement of at least two other cuboids in the frame.
+    fn reference_for(&self, m: &Measurement, frame: &[Measurement]) -> Option<Pose2> {
+        if let Some(f) = &self.filter {
+            let fresh = self
+                .last_accepted_s
+                .is_some_and(|t| m.stamp_s - t <= self.cfg.reinit_gap_s);
+            if fresh && f.predicted_position_sigma_m(m.stamp_s) < self.cfg.health.reference_sigma_m
+            {
+                return Some(f.predicted_pose(m.stamp_s));
+            }
+        }
+        // One pose per other cuboid (its nearest face).
+        let mut others: Vec<&Measurement> = Vec::new();
+        for o in frame.iter().filter(|o| o.cuboid != m.cuboid) {
+            if !others.iter().any(|p| p.cuboid == o.cuboid) {
+                others.push(o);
+            }
+        }
+        if others.len() < 2 {
+            return None;
+        }
+        let all_agree = others
+            .iter()
+            .all(|a| others.iter().all(|b| self.poses_agree(&a.floor, &b.floor)));
+        if !all_agree {
+            return None;
+        }
+        let n = others.len() as f64;
+        let x = others.iter().map(|o| o.floor.translation.x).sum::<f64>() / n;
+        let y = others.iter().map(|o| o.floor.translation.y).sum::<f64>() / n;
+        let (s, c) = others.iter().fold((0.0, 0.0), |(s, c), o| {
+            let (si, ci) = heading(&o.floor).sin_cos();
+            (s + si, c + ci)
+        });
+        Some(pose2(x, y, s.atan2(c)))
+    }
+
+    /// Processes one camera frame at `frame_stamp_s` with the faces detected in it.
+    pub fn observe(
+        &mut self,
+        frame_stamp_s: f64,
+        observations: &[FaceObservation],
+    ) -> TrackerOutput {
+        let mut flags = TrackerFlags::default();
+        let filter_stamp = self.filter.as_ref().map(PoseFilter::stamp_s);
+        let mut frame: Vec<Measurement> = Vec::new();
+        for o in observations {
+            let too_old = frame_stamp_s - o.stamp_s > self.cfg.max_age_s
+                || filter_stamp.is_some_and(|t| o.stamp_s < t)
+                || !o.stamp_s.is_finite();
+            if too_old {
+                flags.stale_dropped += 1;
+                continue;
+            }
+            match self.resolve(o) {
+                Some(m) => frame.push(m),
+                None => flags.unknown_ids += 1,
+            }
+        }
+        frame.sort_by(|a, b| {
+            a.stamp_s
+                .total_cmp(&b.stamp_s)
+                .then(a.range_m.total_cmp(&b.range_m))
+        });
+
+        // Map health: check each face against a reference that is not itself.
+        let mut admitted: Vec<Measurement> = Vec::new();
+        for m in &frame {
+            if let Some(reference) = self.reference_for(m, &frame) {
+                let seen = self.seen_face(&reference, m);
+                if self
+                    .health
+                    .check(m.cuboid, m.aruco_id, &seen, &m.expected, m.stamp_s)
+                    == Verdict::BecameSuspect
+                {
+                    flags.new_suspects.push(m.aruco_id);
+                    tracing::warn!(
+                        aruco_id = m.aruco_id,
+                        cuboid = m.cuboid,
+                        "marker face seen away from its database pose; excluded until confirmed"
+                    );
+                }
+            }
+            if self.health.is_excluded(m.cuboid, m.aruco_id) {
+                flags.excluded += 1;
+            } else {
+                admitted.push(*m);
+            }
+        }
+        if admitted.len() >= 2 {
+            let first = admitted[0];
+            let no_filter_reference = self.reference_for(&first, &[]).is_none();
+            if no_filter_reference
+                && admitted
+                    .iter()
+                    .any(|m| m.cuboid != first.cuboid && !self.poses_agree(&m.floor, &first.floor))
+            {
+                flags.map_inconsistent = true;
+            }
+        }
+
+        // The filter.
+        let mut accepted: Option<Measurement> = None;
+        let mut rejected: Option<Measurement> = None;
+        for m in &admitted {
+            let gap = self
+                .last_accepted_s
+                .is_none_or(|t| m.stamp_s - t > self.cfg.reinit_gap_s);
+            match self.filter.as_mut() {
+                Some(f) if !gap => match f.update(&m.floor, m.range_m, m.stamp_s) {
+                    Update::Accepted { .. } => {
+                        flags.fused += 1;
+                        accepted = accepted.or(Some(*m));
+                    }
+                    Update::Rejected { .. } => {
+                        flags.outliers_rejected += 1;
+                        rejected = rejected.or(Some(*m));
+                    }
+                },
+                _ => {
+                    self.filter = Some(PoseFilter::new(
+                        self.cfg.filter,
+                        &m.floor,
+                        m.range_m,
+                        m.stamp_s,
+                    ));
+                    flags.reinitialised = true;
+                    flags.fused += 1;
+                    accepted = Some(*m);
+                    self.last_accepted_s = Some(m.stamp_s);
+                }
+            }
+            if accepted.is_some() {
+                self.last_accepted_s =
+                    Some(m.stamp_s.max(self.last_accepted_s.unwrap_or(m.stamp_s)));
+            }
+        }
+        if accepted.is_some() {
+            self.rejected_streak = 0;
+        } else if let Some(m) = rejected {
+            self.rejected_streak += 1;
+            if self.rejected_streak >= self.cfg.reinit_after_frames {
+                self.filter = Some(PoseFilter::new(
+                    self.cfg.filter,
+                    &m.floor,
+                    m.range_m,
+                    m.stamp_s,
+                ));
+                self.last_accepted_s = Some(m.stamp_s);
+                self.rejected_streak = 0;
+                flags.reinitialised = true;
+                flags.fused += 1;
+                accepted = Some(m);
+            }
+        }
+
+        // Which cuboid to keep in view.
+        let fresh = self
+            .last_accepted_s
+            .is_some_and(|t| frame_stamp_s - t <= self.cfg.lost_after_s);
+        if fresh && let Some(f) = &self.filter {
+            let position = Point2::from(f.predicted_pose(frame_stamp_s).translation.vector);
+            let health = &self.health;
+            let db = &self.db;
+            // A cuboid with a suspect face is in doubt as a whole: never pointed at.
+            let admissible = |id: u32| {
+                db.cuboid(id).is_some_and(|c| {
+                    c.faces
+                        .iter()
+                        .all(|fc| !health.is_excluded(id, fc.aruco_id))
+                })
+            };
+            let chosen = select::choose_cuboid(
+                &self.db,
+                position,
+                self.tracked,
+                self.range_m,
+                self.cfg.handover_margin_m,
+                admissible,
+            )
+            .map(|c| c.0)
+            .or(accepted.map(|m| m.cuboid));
+            if self.tracked.is_some() && chosen.is_some() && chosen != self.tracked {
+                flags.handed_over = true;
+            }
+            if chosen.is_some() {
+                self.tracked = chosen;
+            }
+        }
+
+        // Status and turret.
+        self.status = match (accepted, fresh, self.tracked) {
+            (Some(m), _, tracked) => TrackerStatus::Tracking {
+                cuboid: tracked.unwrap_or(m.cuboid),
+            },
+            (None, true, Some(cuboid)) => TrackerStatus::Coasting {
+                cuboid,
+                since_s: self.last_accepted_s.unwrap_or(frame_stamp_s),
+            },
+            _ => {
+                let since_s = match &self.search {
+                    Some((since, _)) => *since,
+                    None => frame_stamp_s,
+                };
+                TrackerStatus::Searching { since_s }
+            }
+        };
+        self.command = match self.status {
+            TrackerStatus::Tracking { cuboid } | TrackerStatus::Coasting { cuboid, .. } => {
+                self.search = None;
+                self.aim_at(cuboid, frame_stamp_s).unwrap_or(self.command)
+            }
+            TrackerStatus::Searching { since_s } => {
+                if self.search.is_none() {
+                    let start = self
+                        .tracked
+                        .and_then(|c| self.aim_at(c, frame_stamp_s))
+                        .map_or(self.command.pan_rad, |c| c.pan_rad);
+                    let turret_height_m = self.rig.base_from_turret.translation.z;
+                    self.search = Some((
+                        since_s,
+                        SweepPattern::new(&self.cfg.sweep, turret_height_m, start),
+                    ));
+                }
+                match &self.search {
+                    Some((since, pattern)) => {
+                        let step = pattern.step_at(frame_stamp_s - since);
+                        TurretCommand {
+                            pan_rad: step.pan_rad,
+                            tilt_rad: step.tilt_rad,
+                            sweep: Some(step),
+                        }
+                    }
+                    None => self.command,
+                }
+            }
+            TrackerStatus::Starting => self.command,
+        };
+
+        // Publish.
+        let mut pose = None;
+        if let (Some(m), Some(f)) = (accepted, &self.filter) {
+            let stamp_s = f.stamp_s();
+            let age_s = frame_stamp_s - stamp_s;
+            let newer = self.last_published.is_none_or(|p| stamp_s > p.stamp_s);
+            if age_s <= self.cfg.max_age_s && newer {
+                let estimate = PoseEstimate {
+                    world_from_base: f.pose(),
+                    stamp_s,
+                    quality: self.quality(m.range_m, f.position_sigma_m()),
+                    marker_id: Some(self.tracked.unwrap_or(m.cuboid)),
+                };
+                self.last_published = Some(estimate);
+                pose = Some(estimate);
+            }
+        }
+        TrackerOutput {
+            frame_stamp_s,
+            pose_age_s: pose.map(|p| p.age_s(frame_stamp_s)),
+            pose,
+            turret: self.command,
+            status: self.status,
+            flags,
+        }
+    }
+
+    /// Quality in `[0, 1]`: falls linearly from 1 next to the marker to 0.2 at the
+    /// tracking range, times `1 / (1 + (σ / 0.1 m)²)` of the filter's position σ.
+    fn quality(&self, range_m: f64, sigma_m: f64) -> f32 {
+        let distance = if self.range_m > 0.0 {
+            (1.0 - 0.8 * range_m / self.range_m).clamp(0.2, 1.0)
+        } else {
+            1.0
+        };
+        let covariance = 1.0 / (1.0 + (sigma_m / 0.1).powi(2));
+        (distance * covariance).clamp(0.0, 1.0) as f32
+    }
+
+    /// The command that points at `cuboid`'s face most facing the predicted pose.
+    fn aim_at(&self, cuboid: u32, stamp_s: f64) -> Option<TurretCommand> {
+        let pose = self.filter.as_ref()?.predicted_pose(stamp_s);
+        let (c, face) = pointing::face_to_track(&self.db, &pose, cuboid)?;
+        let (pan_rad, tilt_rad) = pointing::aim_at_face(&pose, c, face, &self.rig);
+        Some(TurretCommand {
+            pan_rad,
+            tilt_rad,
+            sweep: None,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;
