@@ -54,7 +54,7 @@ pub fn aim_in_turret(target: &Point3<f64>, rig: &RigGeometry) -> (f64, f64) {
 
 /// The face of `cuboid` most facing a viewer at `viewer` (floor point): the one whose
 /// normal is closest in direction to the bearing from the cuboid to the viewer.
-pub fn best_face<'a>(cuboid: &'a Cuboid, viewer: Point2<f64>) -> Option<&'a Face> {
+pub fn best_face(cuboid: &Cuboid, viewer: Point2<f64>) -> Option<&Face> {
     let to_viewer = viewer - cuboid.floor_position();
     let bearing = to_viewer.y.atan2(to_viewer.x);
     cuboid.faces.iter().min_by(|a, b| {
@@ -187,7 +187,12 @@ mod tests {
             cuboids: vec![cuboid],
             id_reuse_separation_m: None,
         };
-        for (x, y, id) in [(8.0, 5.5, 10), (5.2, 9.0, 11), (1.0, 4.0, 12), (4.0, 1.0, 13)] {
+        for (x, y, id) in [
+            (8.0, 5.5, 10),
+            (5.2, 9.0, 11),
+            (1.0, 4.0, 12),
+            (4.0, 1.0, 13),
+        ] {
             let (_, f) = face_to_track(&db, &pose2(x, y, 1.0), 4).unwrap();
             assert_eq!(f.aruco_id, id, "from ({x}, {y})");
         }

@@ -12,10 +12,17 @@
 //! as is) or [`MarkerTracker::accept_moved`](super::MarkerTracker::accept_moved)
 //! (move the cuboid in the database to where it was seen). A consistent check resets
 //! the streak of a face that is not yet suspect.
+//!
+//! A face can also be **missing**: the turret was aimed at it from a confident pose
+//! within range, and the frame did not show it. Such misses are counted at distinct
+//! positions (`missing_spacing_m` apart); after `missing_after_positions` of them
+//! without a sighting in between, the face is reported as [`Missing`] ("not seen from N
+//! positions where it should be visible") and its cuboid is no longer chosen for the
+//! turret, until it is seen again or confirmed.
 
 use std::collections::BTreeMap;
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Point2, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
 use waymark_maps::pose::Pose3;
 
@@ -34,6 +41,11 @@ pub struct HealthConfig {
     /// The filter is a reference only while its position standard deviation is below
     /// this, metres (default 0.1).
     pub reference_sigma_m: f64,
+    /// Distinct positions from which an aimed-at face was not seen before it is
+    /// reported missing (default 3).
+    pub missing_after_positions: u32,
+    /// Two misses count as distinct positions when this far apart, metres (default 0.5).
+    pub missing_spacing_m: f64,
 }
 
 impl Default for HealthConfig {
@@ -43,6 +55,8 @@ impl Default for HealthConfig {
             residual_deg: 10.0,
             suspect_after_frames: 4,
             reference_sigma_m: 0.1,
+            missing_after_positions: 3,
+            missing_spacing_m: 0.5,
         }
     }
 }
@@ -70,6 +84,29 @@ pub struct Suspect {
     pub first_s: f64,
     /// Latest disagreeing sighting, seconds.
     pub last_s: f64,
+}
+
+/// A face not seen from several positions where it should have been visible.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Missing {
+    /// The face's ArUco id.
+    pub aruco_id: u32,
+    /// Its cuboid.
+    pub cuboid: u32,
+    /// Distinct positions it was aimed at and not seen from.
+    pub positions: u32,
+    /// First miss, seconds.
+    pub first_s: f64,
+    /// Latest miss, seconds.
+    pub last_s: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct MissRecord {
+    positions: u32,
+    last_position: Point2<f64>,
+    first_s: f64,
+    last_s: f64,
 }
 
 /// The outcome of one check.
@@ -102,6 +139,7 @@ struct Record {
 pub struct MapHealth {
     cfg: HealthConfig,
     records: BTreeMap<(u32, u32), Record>,
+    misses: BTreeMap<(u32, u32), MissRecord>,
 }
 
 /// Distance (metres) and angle (degrees) between two face poses.
@@ -118,7 +156,63 @@ impl MapHealth {
         Self {
             cfg,
             records: BTreeMap::new(),
+            misses: BTreeMap::new(),
         }
+    }
+
+    /// The face was aimed at from `position` (a confident pose, within range) at
+    /// `stamp_s` and not seen. Returns whether this made it missing.
+    pub fn aimed_but_unseen(
+        &mut self,
+        cuboid: u32,
+        aruco_id: u32,
+        position: Point2<f64>,
+        stamp_s: f64,
+    ) -> bool {
+        let needed = self.cfg.missing_after_positions.max(1);
+        let spacing = self.cfg.missing_spacing_m;
+        let r = self.misses.entry((cuboid, aruco_id)).or_insert(MissRecord {
+            positions: 0,
+            last_position: position,
+            first_s: stamp_s,
+            last_s: stamp_s,
+        });
+        let before = r.positions;
+        if r.positions == 0 || (position - r.last_position).norm() >= spacing {
+            r.positions += 1;
+            r.last_position = position;
+        }
+        r.last_s = stamp_s;
+        before < needed && r.positions >= needed
+    }
+
+    /// The face was seen: its misses are forgotten.
+    pub fn seen(&mut self, cuboid: u32, aruco_id: u32) {
+        self.misses.remove(&(cuboid, aruco_id));
+    }
+
+    /// Whether a face of `cuboid` is missing.
+    pub fn has_missing_face(&self, cuboid: u32) -> bool {
+        let needed = self.cfg.missing_after_positions.max(1);
+        self.misses
+            .iter()
+            .any(|(k, r)| k.0 == cuboid && r.positions >= needed)
+    }
+
+    /// The missing faces, sorted by cuboid and id.
+    pub fn missing(&self) -> Vec<Missing> {
+        let needed = self.cfg.missing_after_positions.max(1);
+        self.misses
+            .iter()
+            .filter(|(_, r)| r.positions >= needed)
+            .map(|(&(cuboid, aruco_id), r)| Missing {
+                aruco_id,
+                cuboid,
+                positions: r.positions,
+                first_s: r.first_s,
+                last_s: r.last_s,
+            })
+            .collect()
     }
 
     /// The settings.
@@ -184,12 +278,17 @@ impl MapHealth {
         for k in &keys {
             self.records.remove(k);
         }
-        keys.len()
+        let needed = self.cfg.missing_after_positions.max(1);
+        let before = self.misses.len();
+        self.misses
+            .retain(|k, r| !(k.1 == aruco_id && r.positions >= needed));
+        keys.len() + (before - self.misses.len())
     }
 
     /// Forgets every record of the faces of `cuboid` (after it was moved).
     pub fn forget_cuboid(&mut self, cuboid: u32) {
         self.records.retain(|k, _| k.0 != cuboid);
+        self.misses.retain(|k, _| k.0 != cuboid);
     }
 
     /// The suspect faces, sorted by cuboid and id.

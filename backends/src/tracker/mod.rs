@@ -46,7 +46,7 @@ use waymark_maps::survey::{
 };
 
 pub use filter::{FilterConfig, NoiseModel, PoseFilter, Update};
-pub use health::{HealthConfig, MapHealth, Suspect, Verdict};
+pub use health::{HealthConfig, MapHealth, Missing, Suspect, Verdict};
 pub use sweep::{SweepConfig, SweepPattern, SweepStep};
 
 use crate::localizer::sim::tracking_range_m;
@@ -153,6 +153,8 @@ pub struct TrackerFlags {
     pub handed_over: bool,
     /// Faces that became suspect this frame, as ArUco ids.
     pub new_suspects: Vec<u32>,
+    /// Faces reported missing this frame, as ArUco ids.
+    pub new_missing: Vec<u32>,
     /// Two cuboids in this frame disagree with the database and nothing tells which is
     /// right (no confident filter, no third cuboid); neither is excluded.
     pub map_inconsistent: bool,
@@ -202,6 +204,8 @@ pub struct MarkerTracker {
     last_published: Option<PoseEstimate>,
     health: MapHealth,
     command: TurretCommand,
+    /// The face the last command aimed at from a confident pose, and that pose.
+    aimed: Option<(u32, u32, Point2<f64>)>,
     status: TrackerStatus,
 }
 
@@ -228,6 +232,7 @@ impl MarkerTracker {
                 tilt_rad: 0.0,
                 sweep: None,
             },
+            aimed: None,
             status: TrackerStatus::Starting,
         }
     }
@@ -267,8 +272,13 @@ impl MarkerTracker {
         self.health.suspects()
     }
 
+    /// Faces not seen from several positions where they should have been visible.
+    pub fn missing(&self) -> Vec<Missing> {
+        self.health.missing()
+    }
+
     /// The operator confirms that the faces with `aruco_id` are where the database says:
-    /// they are re-admitted. Returns whether any was suspect.
+    /// they are re-admitted (suspect or missing). Returns whether any was.
     pub fn confirm(&mut self, aruco_id: u32) -> bool {
         self.health.confirm(aruco_id) > 0
     }
@@ -406,6 +416,26 @@ impl MarkerTracker {
                 .then(a.range_m.total_cmp(&b.range_m))
         });
 
+        // Missing faces: the last command aimed at a face that this frame does not show.
+        if let Some((cuboid, aruco_id, from)) = self.aimed.take() {
+            let shown = observations.iter().any(|o| o.aruco_id == aruco_id);
+            if !shown
+                && self
+                    .health
+                    .aimed_but_unseen(cuboid, aruco_id, from, frame_stamp_s)
+            {
+                flags.new_missing.push(aruco_id);
+                tracing::warn!(
+                    aruco_id,
+                    cuboid,
+                    "marker face not seen where it should be visible"
+                );
+            }
+        }
+        for m in &frame {
+            self.health.seen(m.cuboid, m.aruco_id);
+        }
+
         // Map health: check each face against a reference that is not itself.
         let mut admitted: Vec<Measurement> = Vec::new();
         for m in &frame {
@@ -507,11 +537,12 @@ impl MarkerTracker {
             let db = &self.db;
             // A cuboid with a suspect face is in doubt as a whole: never pointed at.
             let admissible = |id: u32| {
-                db.cuboid(id).is_some_and(|c| {
-                    c.faces
-                        .iter()
-                        .all(|fc| !health.is_excluded(id, fc.aruco_id))
-                })
+                !health.has_missing_face(id)
+                    && db.cuboid(id).is_some_and(|c| {
+                        c.faces
+                            .iter()
+                            .all(|fc| !health.is_excluded(id, fc.aruco_id))
+                    })
             };
             let chosen = select::choose_cuboid(
                 &self.db,
@@ -551,6 +582,7 @@ impl MarkerTracker {
         self.command = match self.status {
             TrackerStatus::Tracking { cuboid } | TrackerStatus::Coasting { cuboid, .. } => {
                 self.search = None;
+                self.aimed = self.confident_aim(cuboid, frame_stamp_s);
                 self.aim_at(cuboid, frame_stamp_s).unwrap_or(self.command)
             }
             TrackerStatus::Searching { since_s } => {
@@ -617,6 +649,19 @@ impl MarkerTracker {
         };
         let covariance = 1.0 / (1.0 + (sigma_m / 0.1).powi(2));
         (distance * covariance).clamp(0.0, 1.0) as f32
+    }
+
+    /// The face `aim_at` points at and the position it is aimed from, if the pose is
+    /// confident enough to expect to see it.
+    fn confident_aim(&self, cuboid: u32, stamp_s: f64) -> Option<(u32, u32, Point2<f64>)> {
+        let f = self.filter.as_ref()?;
+        if f.predicted_position_sigma_m(stamp_s) >= self.cfg.health.reference_sigma_m {
+            return None;
+        }
+        let pose = f.predicted_pose(stamp_s);
+        let (c, face) = pointing::face_to_track(&self.db, &pose, cuboid)?;
+        let from = Point2::from(pose.translation.vector);
+        ((c.floor_position() - from).norm() <= self.range_m).then_some((c.id, face.aruco_id, from))
     }
 
     /// The command that points at `cuboid`'s face most facing the predicted pose.

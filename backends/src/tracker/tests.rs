@@ -612,3 +612,64 @@ fn a_swapped_pair_of_ids_is_flagged_and_localization_stays_right() {
     // Confirm re-admits.
     assert!(tracker.confirm(ids[0]));
 }
+
+/// Cuboid 2 is in the database but not hanging: after being aimed at and not seen from
+/// several positions it is reported missing and the tracker moves on to the others.
+#[test]
+fn a_missing_cuboid_is_reported_and_skipped() {
+    let db = db_of(vec![
+        cuboid(1, 2.0, 1.2),
+        cuboid(2, 5.0, 1.2),
+        cuboid(3, 8.0, 1.2),
+    ]);
+    let mut physical = db.clone();
+    physical.cuboids.remove(1);
+    let camera = Camera::new(physical, helmet());
+    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    let walk = |t: f64| pose2(0.5 + 0.4 * t, 0.0, 0.0);
+    let frames = run(
+        &mut tracker,
+        &camera,
+        walk,
+        20.0,
+        &mut Noise::new(9, 0.0),
+        |_| false,
+    );
+    let missing = tracker.missing();
+    println!("missing: {missing:?}");
+    assert!(
+        !missing.is_empty() && missing.iter().all(|m| m.cuboid == 2),
+        "{missing:?}"
+    );
+    assert!(
+        missing
+            .iter()
+            .all(|m| m.positions >= tracker.cfg.health.missing_after_positions)
+    );
+    let reported_at = frames
+        .iter()
+        .position(|f| !f.out.flags.new_missing.is_empty())
+        .unwrap();
+    println!(
+        "reported at t = {:.2} s",
+        frames[reported_at].out.frame_stamp_s
+    );
+    assert!(frames[reported_at..].iter().all(|f| !matches!(
+        f.out.status,
+        TrackerStatus::Tracking { cuboid: 2 } | TrackerStatus::Coasting { cuboid: 2, .. }
+    )));
+    // Every published pose is right, and none while searching.
+    for f in &frames {
+        if let Some(p) = f.out.pose {
+            assert!(!matches!(f.out.status, TrackerStatus::Searching { .. }));
+            assert!(err_m(&p.world_from_base, &walk(p.stamp_s)) < 0.2);
+        }
+    }
+    let end = frames.last().unwrap();
+    assert!(
+        matches!(end.out.status, TrackerStatus::Tracking { cuboid: 3 }),
+        "{:?}",
+        end.out.status
+    );
+    assert!(tracker.confirm(missing[0].aruco_id));
+}
