@@ -207,7 +207,7 @@ impl PoseFilter {
     /// Advances the state to `stamp_s` (no-op for earlier stamps).
     pub fn predict(&mut self, stamp_s: f64) {
         let dt = stamp_s - self.stamp_s;
-        if !(dt > 0.0) {
+        if dt.is_nan() || dt <= 0.0 {
             return;
         }
         let (f, q) = self.transition(dt);
@@ -248,7 +248,7 @@ impl PoseFilter {
             };
         };
         let m2 = (nu.transpose() * si * nu)[(0, 0)];
-        if !(m2 <= self.config.gate_chi2) {
+        if m2.is_nan() || m2 > self.config.gate_chi2 {
             return Update::Rejected { mahalanobis2: m2 };
         }
         let k = self.p * h().transpose() * si;
@@ -285,6 +285,6 @@ mod tests {
         let mut f = PoseFilter::new(FilterConfig::default(), &pose2(0.0, 0.0, 3.1), 1.0, 0.0);
         let u = f.update(&pose2(0.0, 0.0, -3.1), 1.0, 0.1);
         assert!(matches!(u, Update::Accepted { .. }), "{u:?}");
-        assert!(angle::difference(heading(&f.pose()), 3.14159).abs() < 0.05);
+        assert!(angle::difference(heading(&f.pose()), std::f64::consts::PI).abs() < 0.05);
     }
 }

@@ -553,13 +553,13 @@ impl MarkerTracker {
                 admissible,
             )
             .map(|c| c.0)
-            .or(accepted.map(|m| m.cuboid));
+            .or_else(|| accepted.map(|m| m.cuboid).filter(|&c| admissible(c)));
             if self.tracked.is_some() && chosen.is_some() && chosen != self.tracked {
                 flags.handed_over = true;
             }
-            if chosen.is_some() {
-                self.tracked = chosen;
-            }
+            // A tracked cuboid that became inadmissible is dropped even without a
+            // replacement in range.
+            self.tracked = chosen.or(self.tracked.filter(|&c| admissible(c)));
         }
 
         // Status and turret.

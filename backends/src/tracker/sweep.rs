@@ -125,7 +125,11 @@ impl SweepPattern {
         let row = index / n_pan;
         let col = index % n_pan;
         // Serpentine: odd rows run back the other way.
-        let col = if row % 2 == 0 { col } else { n_pan - 1 - col };
+        let col = if row.is_multiple_of(2) {
+            col
+        } else {
+            n_pan - 1 - col
+        };
         let offset = self.pan_offsets_rad.get(col).copied().unwrap_or(0.0);
         SweepStep {
             index,

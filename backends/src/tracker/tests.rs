@@ -388,10 +388,9 @@ fn hand_over_with_hysteresis_walking_past_three_cuboids() {
     for f in &frames {
         if let TrackerStatus::Tracking { cuboid } | TrackerStatus::Coasting { cuboid, .. } =
             f.out.status
+            && sequence.last() != Some(&cuboid)
         {
-            if sequence.last() != Some(&cuboid) {
-                sequence.push(cuboid);
-            }
+            sequence.push(cuboid);
         }
     }
     let switches = frames.iter().filter(|f| f.out.flags.handed_over).count();
@@ -449,8 +448,7 @@ fn search_after_loss_publishes_nothing_and_reacquires() {
         .iter()
         .filter(|f| (3.0..6.0).contains(&f.out.frame_stamp_s))
     {
-        assert!(f.out.pose.is_none());
-        assert!(tracker.cfg.max_age_s < 3.0);
+        assert!(f.out.pose.is_none() && f.out.pose_age_s.is_none());
     }
     assert!(
         frames
