@@ -671,3 +671,12 @@ fn a_missing_cuboid_is_reported_and_skipped() {
     );
     assert!(tracker.confirm(missing[0].aruco_id));
 }
+
+#[test]
+fn quality_falls_with_distance_and_covariance() {
+    let t = MarkerTracker::new(corridor(), helmet(), TrackerConfig::default());
+    let q = |range_m, sigma_m| t.quality(range_m, sigma_m);
+    assert!(q(0.5, 0.03) > q(2.0, 0.03) && q(2.0, 0.03) > q(4.0, 0.03));
+    assert!(q(2.0, 0.02) > q(2.0, 0.1) && q(2.0, 0.1) > q(2.0, 0.3));
+    assert!((0.0..=1.0).contains(&q(0.0, 0.0)) && q(10.0, 1.0) >= 0.0);
+}
