@@ -5,10 +5,11 @@
 //!
 //! | module | trait | backends |
 //! |---|---|---|
-//! | [`laser`] | [`laser::Laser`]: 2D range scans | `hokuyo` (URG-04LX, SCIP 2.0), `sim` |
+//! | [`laser`] | [`laser::Laser`]: 2D range scans | `hokuyo` (URG-04LX, SCIP 2.0), `carmen` (log replay), `sim` |
 //! | [`localizer`] | [`localizer::Localizer`]: timestamped poses from markers | `sim` (aruco: not in this build yet) |
 //! | [`store`] | [`store::MapStore`]: save, load and list map bundles | `dir` (embedded default) |
-//! | [`turret`] | [`turret::Turret`]: pan-tilt camera turret, P-controlled firmware | `serial` (the paper's `<pan>,<tilt>;`), `sim` |
+//! | [`tracker`] | — (pure logic): the marker tracker, camera detections + turret state → filtered pose, turret command, sweep, suspect faces | — |
+| [`turret`] | [`turret::Turret`]: pan-tilt camera turret, P-controlled firmware | `serial` (the paper's `<pan>,<tilt>;`), `sim` |
 //!
 //! The simulated world — ground-truth building, marker cuboids and a walker that moves
 //! as commanded — lives once in [`sim`]; every sim backend reads that same world, so they
@@ -23,4 +24,5 @@ pub mod laser;
 pub mod localizer;
 pub mod sim;
 pub mod store;
+pub mod tracker;
 pub mod turret;
