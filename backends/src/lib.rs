@@ -9,7 +9,7 @@
 //! | [`localizer`] | [`localizer::Localizer`]: timestamped poses from markers | `sim` (aruco: not in this build yet) |
 //! | [`store`] | [`store::MapStore`]: save, load and list map bundles | `dir` (embedded default) |
 //! | [`tracker`] | — (pure logic): the marker tracker, camera detections + turret state → filtered pose, turret command, sweep, suspect faces | — |
-| [`turret`] | [`turret::Turret`]: pan-tilt camera turret, P-controlled firmware | `serial` (the paper's `<pan>,<tilt>;`), `sim` |
+//! | [`turret`] | [`turret::Turret`]: pan-tilt camera turret, P-controlled firmware | `serial` (the paper's `<pan>,<tilt>;`), `sim` |
 //!
 //! The simulated world — ground-truth building, marker cuboids and a walker that moves
 //! as commanded — lives once in [`sim`]; every sim backend reads that same world, so they
