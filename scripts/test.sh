@@ -22,13 +22,24 @@ if ! cargo clippy --version >/dev/null 2>&1; then rustup component add clippy; f
 
 step "system packages"
 # The sweep plot's text needs DejaVu Sans (without it that test skips with a message).
-if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then
+# The `opencv` feature (clippy and tests run with --all-features) needs OpenCV 4.6 with
+# its contrib modules, and clang + libclang for the binding generator.
+missing=()
+if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then missing+=(fonts-dejavu-core); fi
+for pkg in libopencv-dev clang libclang-dev; do
+  if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$pkg")
+  fi
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+  echo "installing: ${missing[*]}"
   if [ "$(id -u)" -eq 0 ]; then
-    apt-get update -qq && apt-get install -y -qq fonts-dejavu-core
+    apt-get update -qq && apt-get install -y -qq "${missing[@]}"
   elif command -v sudo >/dev/null 2>&1; then
-    sudo apt-get update -qq && sudo apt-get install -y -qq fonts-dejavu-core
+    sudo apt-get update -qq && sudo apt-get install -y -qq "${missing[@]}"
   else
-    echo "warning: fonts-dejavu-core is missing and cannot be installed; the sweep plot test will skip"
+    echo "warning: missing ${missing[*]} and cannot install them; the sweep plot test will"
+    echo "skip, and the all-features steps need libopencv-dev, clang and libclang-dev"
   fi
 fi
 

@@ -5,6 +5,8 @@
 
 pub mod config;
 pub mod demo;
+#[cfg(feature = "opencv")]
+pub mod detect_cmd;
 pub mod eval_cmd;
 pub mod font;
 pub mod map_cmd;

@@ -5,6 +5,9 @@
 
 use waymark::{config, demo, eval_cmd, map_cmd, plan, sweep};
 
+#[cfg(feature = "opencv")]
+use waymark::detect_cmd;
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -78,6 +81,11 @@ enum Command {
     /// Prints a summary (or one JSON object with --json) and writes overlay.png into
     /// --out (default: the built map's folder): truth black, aligned built map red.
     Eval(eval_cmd::EvalArgs),
+
+    /// Detect ArUco markers in an image and estimate their poses: one JSON line per
+    /// marker with --json (`id`, `corners` in pixels, `rvec`, `tvec` in metres in the
+    /// camera frame), else a short table. Needs a build with `--features opencv`.
+    Detect(detect_cmd::DetectArgs),
 }
 
 fn main() -> ExitCode {
@@ -89,6 +97,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::run(&cfg, &args),
         Command::Map(args) => map_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),
+        Command::Detect(args) => detect_cmd::run(&args),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -96,6 +105,23 @@ fn main() -> ExitCode {
             eprintln!("error: {err:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// `waymark detect` in a build without OpenCV: the command exists and says so.
+#[cfg(not(feature = "opencv"))]
+mod detect_cmd {
+    /// Whatever was given.
+    #[derive(clap::Args, Debug)]
+    pub struct DetectArgs {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        args: Vec<String>,
+    }
+
+    pub fn run(_: &DetectArgs) -> anyhow::Result<()> {
+        anyhow::bail!(
+            "waymark was built without the `opencv` feature; rebuild with `--features opencv`"
+        )
     }
 }
 

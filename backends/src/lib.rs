@@ -8,6 +8,7 @@
 //! | [`laser`] | [`laser::Laser`]: 2D range scans | `hokuyo` (URG-04LX, SCIP 2.0), `sim` |
 //! | [`localizer`] | [`localizer::Localizer`]: timestamped poses from markers | `sim` (aruco: not in this build yet) |
 //! | [`store`] | [`store::MapStore`]: save, load and list map bundles | `dir` (embedded default) |
+//! | `vision` (feature `opencv`) | `vision::Camera`: timestamped frames; `vision::Detector`: ArUco markers with pose | OpenCV `VideoCapture` (device, video file, PNG sequence) |
 //!
 //! The simulated world — ground-truth building, marker cuboids and a walker that moves
 //! as commanded — lives once in [`sim`]; every sim backend reads that same world, so they
@@ -22,3 +23,5 @@ pub mod laser;
 pub mod localizer;
 pub mod sim;
 pub mod store;
+#[cfg(feature = "opencv")]
+pub mod vision;
