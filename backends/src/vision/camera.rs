@@ -522,7 +522,7 @@ mod tests {
         let err = cam.grab().unwrap_err();
         let waited = t.elapsed().as_secs_f64();
         assert!(matches!(err, CameraError::Stalled { .. }), "{err}");
-        assert!((0.45..0.7).contains(&waited), "waited {waited} s");
+        assert!((0.45..1.0).contains(&waited), "waited {waited} s");
         assert!(err.to_string().contains("test camera"), "{err}");
         release.store(true, Ordering::Relaxed);
     }

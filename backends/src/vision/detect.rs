@@ -33,6 +33,9 @@ use super::{Dictionary, Intrinsics, VisionError, cv};
 /// [`choose_solution`] then prefers the one nearer the expected pose.
 pub const AMBIGUITY_RATIO: f64 = 1.5;
 
+/// OpenCV's `minMarkerDistanceRate` (4.6 default 0.05); see [`Detector::new`].
+const MIN_MARKER_DISTANCE_RATE: f64 = 0.01;
+
 /// How detected corners are refined.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 #[non_exhaustive]
@@ -243,6 +246,11 @@ impl Detector {
         if config.aruco3.is_some() {
             params.set_use_aruco3_detection(true);
         }
+        // OpenCV 4.6 merges candidates closer than this (0.05 of the perimeter by
+        // default) and can keep the wrong one of a nested pair, losing markers whose
+        // white interior touches the border (marker 341 of the ArUco sample board).
+        // Keep them all and drop same-id duplicates ourselves ([`dedup`]).
+        params.set_min_marker_distance_rate(MIN_MARKER_DISTANCE_RATE);
         let h = (config.marker_length_m / 2.0) as f32;
         let object_points = Vector::from_slice(&[
             Point3f::new(-h, h, 0.0),
@@ -361,7 +369,7 @@ impl Detector {
         .map_err(cv("refining corners"))?;
         let (dx, dy) = (rect.x as f32, rect.y as f32);
         let mut out = Vec::with_capacity(ids.len());
-        for (id, mut quad) in ids.iter().zip(corners.iter()) {
+        for (id, mut quad) in dedup(&ids, &corners) {
             if quad.len() != 4 {
                 continue;
             }
@@ -478,6 +486,43 @@ fn vec3(m: &Mat) -> opencv::Result<[f64; 3]> {
             format!("expected 3 values, got {}", d.len()),
         )),
     }
+}
+
+/// One candidate per id and place: of two detections of the same id whose centres are
+/// closer than half the smaller one's shortest edge (the same marker found at two
+/// thresholds), the one with the longer perimeter (the outer edge of the border) stays.
+fn dedup(ids: &Vector<i32>, corners: &Vector<Vector<Point2f>>) -> Vec<(i32, Vector<Point2f>)> {
+    let mut kept: Vec<(i32, Vector<Point2f>, [f64; 2], f64, f64)> = Vec::with_capacity(ids.len());
+    for (id, quad) in ids.iter().zip(corners.iter()) {
+        let pts = quad.to_vec();
+        if pts.len() != 4 {
+            continue;
+        }
+        let centre = [
+            pts.iter().map(|p| f64::from(p.x)).sum::<f64>() / 4.0,
+            pts.iter().map(|p| f64::from(p.y)).sum::<f64>() / 4.0,
+        ];
+        let side = shortest_edge(&quad);
+        let perimeter = perimeter(&pts);
+        let same = kept.iter().position(|(kid, _, c, kside, _)| {
+            *kid == id && (c[0] - centre[0]).hypot(c[1] - centre[1]) < 0.5 * kside.min(side)
+        });
+        match same {
+            Some(i) if kept[i].4 >= perimeter => {}
+            Some(i) => kept[i] = (id, quad, centre, side, perimeter),
+            None => kept.push((id, quad, centre, side, perimeter)),
+        }
+    }
+    kept.into_iter().map(|(id, quad, ..)| (id, quad)).collect()
+}
+
+fn perimeter(p: &[Point2f]) -> f64 {
+    (0..p.len())
+        .map(|i| {
+            let (a, b) = (p[i], p[(i + 1) % p.len()]);
+            f64::from(a.x - b.x).hypot(f64::from(a.y - b.y))
+        })
+        .sum()
 }
 
 fn shortest_edge(quad: &Vector<Point2f>) -> f64 {
@@ -754,6 +799,13 @@ mod tests {
         // 0.9 / 0.4 > 1.5: not ambiguous, the expected pose does not override.
         assert_eq!(choose_solution(&[a, c], Some(&near_b)), Some(&a));
         assert_eq!(choose_solution(&[], Some(&near_b)), None);
+    }
+
+    #[test]
+    fn detector_and_camera_can_move_to_a_worker_thread() {
+        fn send<T: Send>() {}
+        send::<Detector>();
+        send::<super::super::OpenCvCamera>();
     }
 
     #[test]
