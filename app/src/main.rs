@@ -115,7 +115,7 @@ mod detect_cmd {
     #[derive(clap::Args, Debug)]
     pub struct DetectArgs {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
-        args: Vec<String>,
+        _args: Vec<String>,
     }
 
     pub fn run(_: &DetectArgs) -> anyhow::Result<()> {

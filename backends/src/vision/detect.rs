@@ -492,28 +492,41 @@ fn vec3(m: &Mat) -> opencv::Result<[f64; 3]> {
 /// closer than half the smaller one's shortest edge (the same marker found at two
 /// thresholds), the one with the longer perimeter (the outer edge of the border) stays.
 fn dedup(ids: &Vector<i32>, corners: &Vector<Vector<Point2f>>) -> Vec<(i32, Vector<Point2f>)> {
-    let mut kept: Vec<(i32, Vector<Point2f>, [f64; 2], f64, f64)> = Vec::with_capacity(ids.len());
+    struct Kept {
+        id: i32,
+        quad: Vector<Point2f>,
+        centre: [f64; 2],
+        side: f64,
+        perimeter: f64,
+    }
+    let mut kept: Vec<Kept> = Vec::with_capacity(ids.len());
     for (id, quad) in ids.iter().zip(corners.iter()) {
         let pts = quad.to_vec();
         if pts.len() != 4 {
             continue;
         }
-        let centre = [
-            pts.iter().map(|p| f64::from(p.x)).sum::<f64>() / 4.0,
-            pts.iter().map(|p| f64::from(p.y)).sum::<f64>() / 4.0,
-        ];
-        let side = shortest_edge(&quad);
-        let perimeter = perimeter(&pts);
-        let same = kept.iter().position(|(kid, _, c, kside, _)| {
-            *kid == id && (c[0] - centre[0]).hypot(c[1] - centre[1]) < 0.5 * kside.min(side)
+        let k = Kept {
+            id,
+            centre: [
+                pts.iter().map(|p| f64::from(p.x)).sum::<f64>() / 4.0,
+                pts.iter().map(|p| f64::from(p.y)).sum::<f64>() / 4.0,
+            ],
+            side: shortest_edge(&quad),
+            perimeter: perimeter(&pts),
+            quad,
+        };
+        let same = kept.iter().position(|o| {
+            o.id == k.id
+                && (o.centre[0] - k.centre[0]).hypot(o.centre[1] - k.centre[1])
+                    < 0.5 * o.side.min(k.side)
         });
         match same {
-            Some(i) if kept[i].4 >= perimeter => {}
-            Some(i) => kept[i] = (id, quad, centre, side, perimeter),
-            None => kept.push((id, quad, centre, side, perimeter)),
+            Some(i) if kept[i].perimeter >= k.perimeter => {}
+            Some(i) => kept[i] = k,
+            None => kept.push(k),
         }
     }
-    kept.into_iter().map(|(id, quad, ..)| (id, quad)).collect()
+    kept.into_iter().map(|k| (k.id, k.quad)).collect()
 }
 
 fn perimeter(p: &[Point2f]) -> f64 {
