@@ -10,6 +10,7 @@
 //! | [`store`] | [`store::MapStore`]: save, load and list map bundles | `dir` (embedded default) |
 //! | [`tracker`] | — (pure logic): the marker tracker, camera detections + turret state → filtered pose, turret command, sweep, suspect faces | — |
 //! | [`turret`] | [`turret::Turret`]: pan-tilt camera turret, P-controlled firmware | `serial` (the paper's `<pan>,<tilt>;`), `sim` |
+//! | `vision` (feature `opencv`) | `vision::Camera`: timestamped frames; `vision::Detector`: ArUco markers with pose | OpenCV `VideoCapture` (device, video file, PNG sequence) |
 //!
 //! The simulated world — ground-truth building, marker cuboids and a walker that moves
 //! as commanded — lives once in [`sim`]; every sim backend reads that same world, so they
@@ -26,3 +27,5 @@ pub mod sim;
 pub mod store;
 pub mod tracker;
 pub mod turret;
+#[cfg(feature = "opencv")]
+pub mod vision;
