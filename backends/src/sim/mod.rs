@@ -5,8 +5,18 @@
 //!
 //! Two sites: the demo corridor ([`building`]) and the lab with cubicles ([`lab`]).
 //! [`survey`] records a scripted mapping run through either.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`building`], [`lab`] | the two sites |
+//! | [`world`] | [`SimWorld`], [`SharedBody`], [`SimContext`] |
+//! | [`walker`] | the walker that moves the body as commanded |
+//! | [`survey`] | scripted mapping runs |
+//! | `camera` (feature `opencv`) | rendered camera frames of the cuboid faces from the true pose, `SimCamera`, and the detector's accuracy table |
 
 pub mod building;
+#[cfg(feature = "opencv")]
+pub mod camera;
 pub mod lab;
 pub mod survey;
 pub mod walker;
