@@ -9,7 +9,7 @@
 //! 2. Each face that is in front of the camera and turned towards it, far to near (so
 //!    nearer faces occlude): the dictionary's marker image (`aruco::draw_marker`, one
 //!    black border bit) inside a white quiet zone, the printed square being
-//!    [`RenderConfig::print_scale`] times the black square (1.5 by default), warped by
+//!    [`RenderConfig::print_scale`] times the black square (1.25 by default), warped by
 //!    the pinhole homography `H = K·[r1 r2 t]·A` into a patch rendered at
 //!    [`RenderConfig::supersampling`]× (4 by default) and downscaled with area
 //!    averaging. A face with any printed corner behind the near plane is skipped.
@@ -23,8 +23,10 @@
 //! outer edge of the white is a second square candidate whose corners lie within
 //! `minMarkerDistanceRate` (0.05 of the perimeter) of the marker's, and the detector
 //! keeps the outer one, which does not decode. At 6 m it is found again; with the rate
-//! at 0.03, or with a 1.5× print, it is found at every distance. So the default here is
-//! 1.5× and the 1.25× case is pinned by a test.
+//! at 0.03 or below, or with a 1.5× print, it is found at every distance. waymark's
+//! detector sets the rate to 0.01 (and drops same-id duplicates itself, see
+//! `vision::detect`), so the default here is the demo's real 1.25× print, and a test
+//! checks it is found at every range.
 //!
 //! [`SimCamera`] is the [`Camera`] that renders from the simulated body's true pose,
 //! the rig geometry and the turret's current pan and tilt. [`accuracy_table`] measures
@@ -57,10 +59,9 @@ pub struct RenderConfig {
     /// area-averaged down (1 draws them directly).
     pub supersampling: u32,
     /// Side of the printed square (black square plus white quiet zone) over the side
-    /// of the black square. 1.5 by default (a quarter side of white on each side); at
-    /// 1.25 OpenCV 4.6's default `minMarkerDistanceRate` (0.05) merges the quiet zone's
-    /// outer edge with the marker whenever the surround is darker than the white, and
-    /// the marker is lost from 1 to 4 m (see the module docs).
+    /// of the black square. 1.25 by default (the demo cuboids' 25 cm faces for 20 cm
+    /// markers); with OpenCV 4.6's default `minMarkerDistanceRate` (0.05) such a narrow
+    /// quiet zone loses the marker from 1 to 4 m (see the module docs).
     pub print_scale: f64,
     /// Grey level of the printed black.
     pub black_level: f64,
@@ -89,13 +90,13 @@ pub struct RenderConfig {
 }
 
 impl Default for RenderConfig {
-    /// 1920×1080, 4× supersampling, a 1.5× printed square, blur σ 0.5 px, noise σ 2.
+    /// 1920×1080, 4× supersampling, a 1.25× printed square, blur σ 0.5 px, noise σ 2.
     fn default() -> Self {
         RenderConfig {
             width_px: 1920,
             height_px: 1080,
             supersampling: 4,
-            print_scale: 1.5,
+            print_scale: 1.25,
             black_level: 25.0,
             white_level: 230.0,
             background_level: 110.0,
@@ -1091,12 +1092,10 @@ mod tests {
         assert!(found.iter().all(|d| d.aruco_id != face.aruco_id) || found.is_empty());
     }
 
-    /// Pins the limitation in the module docs: a 1.25× print on a darker surround is
-    /// lost at 2 m by OpenCV 4.6's default `minMarkerDistanceRate`, found at 6 m, and
-    /// found at 2 m with a 1.5× print. If the detector lowers the rate, this test
-    /// should flip to "always found".
+    /// The limitation in the module docs is gone with waymark's detector settings: the
+    /// demo's 1.25× print on a darker surround is found at every range, as a 1.5× one.
     #[test]
-    fn a_narrow_quiet_zone_is_lost_at_mid_range_by_the_default_detector() {
+    fn a_narrow_quiet_zone_is_found_at_every_range_by_our_detector() {
         let seen = |print_scale: f64, distance_m: f64| {
             let cfg = AccuracyConfig::default();
             let (db, cam) = accuracy_scene(&cfg, distance_m, 0.0);
@@ -1107,8 +1106,9 @@ mod tests {
             let img = render_frame(&db, &cam, &intrinsics(), &render).unwrap();
             !detector().detect(&img).unwrap().is_empty()
         };
-        assert!(!seen(1.25, 2.0));
-        assert!(seen(1.25, 6.0));
+        for d in [1.0, 2.0, 3.0, 4.25, 6.0] {
+            assert!(seen(1.25, d), "1.25× print lost at {d} m");
+        }
         assert!(seen(1.5, 2.0));
     }
 
