@@ -11,13 +11,15 @@
 //! | `backend` | what | where |
 //! |---|---|---|
 //! | `sim` | true pose of the simulated body plus the paper's noise, only with a marker in sight | [`sim`] |
-//! | `aruco` | OpenCV ArUco tracking with the turret camera | not in this build yet |
+//! | `aruco` | the turret camera, OpenCV ArUco detection, the marker tracker and the turret (feature `opencv`) | [`aruco`] |
 
+pub mod aruco;
 pub mod sim;
 
 use serde::{Deserialize, Serialize};
 use waymark_maps::pose::PoseEstimate;
 
+pub use aruco::ArucoConfig;
 pub use sim::{Blackout, SimLocalizer, SimLocalizerConfig};
 
 use crate::sim::SimContext;
@@ -68,12 +70,21 @@ pub enum LocalizerStatus {
 pub enum LocalizerError {
     /// The chosen backend is not compiled into this build (or not written yet).
     /// Retrying does not help: choose another backend or use a build that has it.
-    #[error("the {backend} localizer is not in this build yet; {hint}")]
+    #[error("the {backend} localizer is not in this build; {hint}")]
     NotInBuild {
         /// The backend's name in the config.
         backend: &'static str,
         /// What to do instead.
         hint: &'static str,
+    },
+    /// A device of the localizer failed (the camera stopped, the turret's port
+    /// vanished, the intrinsics cannot be read …). The message says which and why.
+    #[error("the localizer's {device} failed: {reason}")]
+    Device {
+        /// `"camera"` or `"turret"`.
+        device: &'static str,
+        /// What went wrong.
+        reason: String,
     },
     /// The configuration cannot work (a negative rate, a sim backend without a
     /// simulated world …). Retrying does not help: fix the configuration.
@@ -99,8 +110,9 @@ pub enum LocalizerError {
 pub enum LocalizerConfig {
     /// The simulated localizer (always available).
     Sim(SimLocalizerConfig),
-    /// The OpenCV ArUco tracker with the turret camera (not in this build yet).
-    Aruco,
+    /// The turret camera with OpenCV ArUco detection and the marker tracker (needs the
+    /// `opencv` feature).
+    Aruco(Box<ArucoConfig>),
 }
 
 impl Default for LocalizerConfig {
@@ -120,10 +132,40 @@ impl LocalizerConfig {
                 })?;
                 Ok(Box::new(SimLocalizer::new(sim.clone(), config.clone())?))
             }
-            Self::Aruco => Err(LocalizerError::NotInBuild {
-                backend: "aruco",
-                hint: "choose backend = \"sim\" for now",
-            }),
+            Self::Aruco(_) => {
+                let markers = sim.map(|s| s.world.markers.clone());
+                self.open_with(sim, markers, waymark_maps::survey::RigGeometry::default())
+            }
+        }
+    }
+
+    /// Opens the configured backend with the marker database (from the map bundle) and
+    /// the rig; the `aruco` backend needs both, the sim backend ignores them.
+    pub fn open_with(
+        &self,
+        sim: Option<&SimContext>,
+        markers: Option<waymark_maps::markers::MarkerDb>,
+        rig: waymark_maps::survey::RigGeometry,
+    ) -> Result<Box<dyn Localizer>, LocalizerError> {
+        match self {
+            Self::Sim(_) => self.open(sim),
+            #[cfg(feature = "opencv")]
+            Self::Aruco(config) => {
+                let markers = markers.ok_or_else(|| LocalizerError::InvalidConfig {
+                    reason: "the aruco localizer needs the marker database".to_owned(),
+                })?;
+                Ok(Box::new(aruco::ArucoLocalizer::open(
+                    config, markers, rig, sim,
+                )?))
+            }
+            #[cfg(not(feature = "opencv"))]
+            Self::Aruco(_) => {
+                let _ = (markers, rig);
+                Err(LocalizerError::NotInBuild {
+                    backend: "aruco",
+                    hint: "rebuild waymark with `--features opencv` (or `full`), or choose backend = \"sim\"",
+                })
+            }
         }
     }
 }
@@ -208,16 +250,41 @@ pub(crate) mod conformance {
 mod tests {
     use super::*;
 
+    #[cfg(not(feature = "opencv"))]
     #[test]
-    fn aruco_is_named_but_not_in_this_build() {
-        let err = LocalizerConfig::Aruco
+    fn aruco_says_which_feature_it_needs() {
+        let err = LocalizerConfig::Aruco(Box::default())
             .open(None)
             .err()
             .expect("aruco opened");
         let msg = err.to_string();
         assert!(
-            msg.starts_with("the aruco localizer is not in this build yet; "),
+            msg.starts_with(
+                "the aruco localizer is not in this build; rebuild waymark with `--features opencv`"
+            ),
             "{msg}"
+        );
+    }
+
+    #[cfg(feature = "opencv")]
+    #[test]
+    fn aruco_without_a_camera_or_markers_is_a_clear_error() {
+        let err = LocalizerConfig::Aruco(Box::default())
+            .open_with(None, None, waymark_maps::survey::RigGeometry::default())
+            .err()
+            .expect("aruco opened");
+        assert!(err.to_string().contains("marker database"), "{err}");
+        let cfg = ArucoConfig {
+            camera: "/nonexistent/frame_%04d.png".to_owned(),
+            ..ArucoConfig::default()
+        };
+        let err = LocalizerConfig::Aruco(Box::new(cfg))
+            .open(Some(&SimContext::demo()))
+            .err()
+            .expect("aruco opened");
+        assert!(
+            err.to_string().starts_with("the localizer's camera failed"),
+            "{err}"
         );
     }
 
@@ -235,7 +302,13 @@ mod tests {
     #[test]
     fn config_reads_from_toml_like_json() {
         let c: LocalizerConfig = serde_json::from_str(r#"{"backend":"aruco"}"#).unwrap();
-        assert_eq!(c, LocalizerConfig::Aruco);
+        assert_eq!(c, LocalizerConfig::Aruco(Box::default()));
+        let c: LocalizerConfig =
+            serde_json::from_str(r#"{"backend":"aruco","camera":"1","roi":false}"#).unwrap();
+        let LocalizerConfig::Aruco(a) = c else {
+            panic!("not aruco")
+        };
+        assert_eq!((a.camera.as_str(), a.roi), ("1", false));
         let c: LocalizerConfig =
             serde_json::from_str(r#"{"backend":"sim","latency_s":0.2}"#).unwrap();
         let LocalizerConfig::Sim(s) = c else {

@@ -72,6 +72,16 @@ pub struct TrackerConfig {
     /// Consecutive frames whose measurements are all outside the gate before the filter
     /// restarts at the newest of them (default 6).
     pub reinit_after_frames: u32,
+    /// Re-acquisition gate: after a gap, a pose farther from the last accepted one than
+    /// the wearer could have walked (`max_speed_m_s` × the gap + `jump_margin_m`) is
+    /// not believed at once (a misread id, a wrong face): it needs
+    /// `confirm_jump_frames` consecutive frames that agree (within 0.5 m) — a real
+    /// relocation. Metres per second (default 2.0).
+    pub max_speed_m_s: f64,
+    /// See `max_speed_m_s`, metres (default 1.0).
+    pub jump_margin_m: f64,
+    /// See `max_speed_m_s` (default 3).
+    pub confirm_jump_frames: u32,
     /// The Kalman filter.
     pub filter: FilterConfig,
     /// The search sweep.
@@ -89,6 +99,9 @@ impl Default for TrackerConfig {
             max_age_s: 0.5,
             reinit_gap_s: 1.0,
             reinit_after_frames: 6,
+            max_speed_m_s: 2.0,
+            jump_margin_m: 1.0,
+            confirm_jump_frames: 3,
             filter: FilterConfig::default(),
             sweep: SweepConfig::default(),
             health: HealthConfig::default(),
@@ -147,6 +160,9 @@ pub struct TrackerFlags {
     pub unknown_ids: usize,
     /// Observations of suspect faces, not used for localization.
     pub excluded: usize,
+    /// Re-acquisitions farther than the wearer could have walked, held back until
+    /// confirmed by consecutive frames.
+    pub implausible_jumps: usize,
     /// The filter (re)started this frame.
     pub reinitialised: bool,
     /// The tracked cuboid changed this frame (not counting the first acquisition).
@@ -201,6 +217,9 @@ pub struct MarkerTracker {
     tracked: Option<u32>,
     search: Option<(f64, SweepPattern)>,
     rejected_streak: u32,
+    /// A re-acquisition held back by the plausibility gate: the pose, and how many
+    /// consecutive frames agreed with it.
+    pending_jump: Option<(Pose2, u32)>,
     last_published: Option<PoseEstimate>,
     health: MapHealth,
     command: TurretCommand,
@@ -226,6 +245,7 @@ impl MarkerTracker {
             tracked: None,
             search: None,
             rejected_streak: 0,
+            pending_jump: None,
             last_published: None,
             command: TurretCommand {
                 pan_rad: 0.0,
@@ -388,6 +408,34 @@ impl MarkerTracker {
         Some(pose2(x, y, s.atan2(c)))
     }
 
+    /// The re-acquisition gate (see [`TrackerConfig::max_speed_m_s`]): true when `m`
+    /// may restart the filter now.
+    fn reacquisition_is_plausible(&mut self, m: &Measurement) -> bool {
+        let (Some(f), Some(t)) = (&self.filter, self.last_accepted_s) else {
+            self.pending_jump = None;
+            return true;
+        };
+        let last = f.predicted_pose(t);
+        let allowed = self.cfg.max_speed_m_s * (m.stamp_s - t).max(0.0) + self.cfg.jump_margin_m;
+        if (m.floor.translation.vector - last.translation.vector).norm() <= allowed {
+            self.pending_jump = None;
+            return true;
+        }
+        let agreeing = match self.pending_jump {
+            Some((p, n)) if (p.translation.vector - m.floor.translation.vector).norm() < 0.5 => {
+                n + 1
+            }
+            _ => 1,
+        };
+        if agreeing >= self.cfg.confirm_jump_frames {
+            self.pending_jump = None;
+            true
+        } else {
+            self.pending_jump = Some((m.floor, agreeing));
+            false
+        }
+    }
+
     /// Processes one camera frame at `frame_stamp_s` with the faces detected in it.
     pub fn observe(
         &mut self,
@@ -491,6 +539,10 @@ impl MarkerTracker {
                     }
                 },
                 _ => {
+                    if !self.reacquisition_is_plausible(m) {
+                        flags.implausible_jumps += 1;
+                        continue;
+                    }
                     self.filter = Some(PoseFilter::new(
                         self.cfg.filter,
                         &m.floor,

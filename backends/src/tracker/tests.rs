@@ -680,3 +680,66 @@ fn quality_falls_with_distance_and_covariance() {
     assert!(q(2.0, 0.02) > q(2.0, 0.1) && q(2.0, 0.1) > q(2.0, 0.3));
     assert!((0.0..=1.0).contains(&q(0.0, 0.0)) && q(10.0, 1.0) >= 0.0);
 }
+
+/// After a loss, one misread id that puts the wearer 20 m away is not believed (the
+/// re-acquisition gate); the true faces that follow restart the filter where the wearer
+/// is; three agreeing far frames in a row are believed (a real relocation).
+#[test]
+fn an_implausible_reacquisition_is_held_back_until_confirmed() {
+    let db = corridor();
+    let camera = Camera::new(db.clone(), helmet());
+    let mut tracker = MarkerTracker::new(db.clone(), helmet(), TrackerConfig::default());
+    let frames = run(
+        &mut tracker,
+        &camera,
+        straight_walk,
+        3.0,
+        &mut Noise::none(),
+        |_| false,
+    );
+    let last = frames.last().unwrap().out.turret;
+    // 1.5 s later (a gap), a face of the nearest cuboid read as a face of cuboid 8.
+    let t = 4.5;
+    let truth = straight_walk(t);
+    let far_id = db.cuboid(8).unwrap().faces[0].aruco_id;
+    let misread = |stamp_s: f64| {
+        let mut obs = camera.see(
+            &truth,
+            last.pan_rad,
+            last.tilt_rad,
+            stamp_s,
+            &mut Noise::none(),
+        );
+        assert!(!obs.is_empty());
+        obs.truncate(1);
+        let (c, _) = db.face(obs[0].aruco_id).unwrap();
+        assert!(c.id < 8);
+        obs[0].aruco_id = far_id;
+        obs
+    };
+    let out = tracker.observe(t, &misread(t));
+    assert!(out.pose.is_none(), "{:?}", out.pose);
+    assert_eq!(out.flags.implausible_jumps, 1);
+    // The true faces restart the filter where the wearer is.
+    let t2 = t + 1.0 / FPS;
+    let obs = camera.see(&truth, last.pan_rad, last.tilt_rad, t2, &mut Noise::none());
+    let out = tracker.observe(t2, &obs);
+    let p = out.pose.expect("no pose from the true faces");
+    assert!(err_m(&p.world_from_base, &truth) < 0.05);
+    // A relocation: three agreeing far frames in a row.
+    let mut tracker = MarkerTracker::new(db.clone(), helmet(), TrackerConfig::default());
+    run(
+        &mut tracker,
+        &camera,
+        straight_walk,
+        3.0,
+        &mut Noise::none(),
+        |_| false,
+    );
+    let mut published = Vec::new();
+    for k in 0..3 {
+        let s = t + f64::from(k) / FPS;
+        published.push(tracker.observe(s, &misread(s)).pose.is_some());
+    }
+    assert_eq!(published, [false, false, true]);
+}

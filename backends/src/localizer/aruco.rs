@@ -1,0 +1,508 @@
+//! The `aruco` localizer: the turret camera, the OpenCV ArUco detector, the marker
+//! tracker and the turret, in one loop (the paper's "PT Camera Module" and "Marker
+//! Tracker").
+//!
+//! Each [`Localizer::poll`]:
+//! 1. reads the turret's state (pan and tilt at the frame) — a rendered simulation
+//!    camera is told the same pan and tilt through its shared handle;
+//! 2. grabs a frame (a camera that delivers nothing within its stall timeout is
+//!    reported as searching, never as a pose);
+//! 3. detects the faces (`vision::detect`: adaptive corner refinement, region of
+//!    interest, both IPPE solutions) and resolves the planar ambiguity of each against
+//!    what the marker database and the tracker's last pose predict;
+//! 4. hands the observations to the [`MarkerTracker`] (nearest marker with the 20 cm
+//!    hysteresis, constant-velocity Kalman filter with outlier gating, sweep when lost,
+//!    suspect faces excluded);
+//! 5. sends the tracker's turret command;
+//! 6. returns the tracker's pose, stamped with the frame's time — only from a fresh,
+//!    accepted detection, never while coasting or searching.
+//!
+//! [`ArucoConfig`] is the plain configuration (it exists in every build); opening it
+//! needs the `opencv` feature.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::tracker::TrackerConfig;
+use crate::turret::TurretConfig;
+
+/// Settings of the `aruco` localizer: `[localizer] backend = "aruco"`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ArucoConfig {
+    /// The camera: a device index (`"0"`), a video file or an image sequence
+    /// (`"session/frame_%04d.png"`).
+    pub camera: String,
+    /// Frames per second of a file or image sequence (for their stamps).
+    pub fps_hz: Option<f64>,
+    /// The camera's intrinsics (OpenCV FileStorage YAML with `camera_matrix` and
+    /// `distortion_coefficients`).
+    pub intrinsics: PathBuf,
+    /// The turret.
+    pub turret: TurretConfig,
+    /// Search the region around the previous detections first (much faster).
+    pub roi: bool,
+    /// The marker tracker.
+    pub tracker: TrackerConfig,
+}
+
+impl Default for ArucoConfig {
+    fn default() -> Self {
+        Self {
+            camera: "0".to_owned(),
+            fps_hz: None,
+            intrinsics: PathBuf::from("camera.yml"),
+            turret: TurretConfig::default(),
+            roi: true,
+            tracker: TrackerConfig::default(),
+        }
+    }
+}
+
+#[cfg(feature = "opencv")]
+pub use real::*;
+
+#[cfg(feature = "opencv")]
+mod real {
+    use std::path::PathBuf;
+
+    use waymark_maps::markers::{MarkerDb, world_from_face};
+    use waymark_maps::pose::{Pose3, PoseEstimate, lift};
+    use waymark_maps::survey::{FaceObservation, RigGeometry, base_from_camera};
+
+    use super::ArucoConfig;
+    use crate::localizer::{Localizer, LocalizerError, LocalizerStatus};
+    use crate::sim::SimContext;
+    use crate::sim::camera::SharedPanTilt;
+    use crate::tracker::{MarkerTracker, TrackerOutput, TrackerStatus};
+    use crate::turret::Turret;
+    use crate::vision::camera::{Camera, CameraError, CaptureConfig, CaptureSource, OpenCvCamera};
+    use crate::vision::detect::{Detector, DetectorConfig, RoiConfig, choose_solution};
+    use crate::vision::intrinsics::Intrinsics;
+
+    /// Counters of a run.
+    #[derive(Clone, Copy, Debug, Default, PartialEq)]
+    pub struct ArucoStats {
+        /// Frames processed.
+        pub frames: u64,
+        /// Frames with at least one detected face.
+        pub frames_with_detection: u64,
+        /// Faces detected.
+        pub detections: u64,
+        /// Detections whose pose was taken from the second IPPE solution (the planar
+        /// ambiguity resolved against the prediction).
+        pub ambiguity_flips: u64,
+        /// Poses published.
+        pub published: u64,
+        /// Hand-overs between cuboids.
+        pub handovers: u64,
+        /// Frames spent searching.
+        pub searching_frames: u64,
+        /// Grabs that stalled.
+        pub stalls: u64,
+    }
+
+    /// The `aruco` localizer (see the module docs).
+    pub struct ArucoLocalizer {
+        camera: Box<dyn Camera>,
+        turret: Box<dyn Turret>,
+        detector: Detector,
+        tracker: MarkerTracker,
+        rig: RigGeometry,
+        pan_tilt: Option<SharedPanTilt>,
+        status: LocalizerStatus,
+        last_poll_s: Option<f64>,
+        last_published_s: f64,
+        last_output: Option<TrackerOutput>,
+        stats: ArucoStats,
+    }
+
+    impl ArucoLocalizer {
+        /// Assembles a localizer from its parts. `pan_tilt`, when given, is set to the
+        /// turret's state before each grab (the rendered simulation camera reads it).
+        pub fn new(
+            camera: Box<dyn Camera>,
+            turret: Box<dyn Turret>,
+            detector: Detector,
+            tracker: MarkerTracker,
+            rig: RigGeometry,
+            pan_tilt: Option<SharedPanTilt>,
+        ) -> Self {
+            Self {
+                camera,
+                turret,
+                detector,
+                tracker,
+                rig,
+                pan_tilt,
+                status: LocalizerStatus::Starting,
+                last_poll_s: None,
+                last_published_s: f64::NEG_INFINITY,
+                last_output: None,
+                stats: ArucoStats::default(),
+            }
+        }
+
+        /// Opens the configured camera, turret and detector for a marker database.
+        /// The sim turret needs the simulated world (`sim`).
+        pub fn open(
+            config: &ArucoConfig,
+            markers: MarkerDb,
+            rig: RigGeometry,
+            sim: Option<&SimContext>,
+        ) -> Result<Self, LocalizerError> {
+            let device = |what: &'static str| {
+                move |e: &dyn std::fmt::Display| LocalizerError::Device {
+                    device: what,
+                    reason: e.to_string(),
+                }
+            };
+            let source = match config.camera.parse::<i32>() {
+                Ok(index) => CaptureSource::Device(index),
+                Err(_) if config.camera.contains('%') => {
+                    CaptureSource::Images(PathBuf::from(&config.camera))
+                }
+                Err(_) => CaptureSource::File(PathBuf::from(&config.camera)),
+            };
+            let mut capture = CaptureConfig::new(source);
+            capture.fps_hz = config.fps_hz;
+            let camera = OpenCvCamera::open(&capture).map_err(|e| device("camera")(&e))?;
+            let intrinsics =
+                Intrinsics::read(&config.intrinsics).map_err(|e| device("camera")(&e))?;
+            let dictionary = markers
+                .dictionary
+                .parse()
+                .map_err(|e| device("camera")(&e))?;
+            let mut detector_cfg = DetectorConfig::new(dictionary, markers.marker_length_m);
+            if config.roi {
+                detector_cfg.roi = Some(RoiConfig::default());
+            }
+            let detector =
+                Detector::new(detector_cfg, &intrinsics).map_err(|e| device("camera")(&e))?;
+            let turret = config.turret.open(sim).map_err(|e| device("turret")(&e))?;
+            let tracker = MarkerTracker::new(markers, rig, config.tracker.clone());
+            Ok(Self::new(
+                Box::new(camera),
+                turret,
+                detector,
+                tracker,
+                rig,
+                None,
+            ))
+        }
+
+        /// The counters so far.
+        pub fn stats(&self) -> ArucoStats {
+            self.stats
+        }
+
+        /// The tracker (suspect faces, the filter).
+        pub fn tracker(&self) -> &MarkerTracker {
+            &self.tracker
+        }
+
+        /// The tracker's output for the newest frame.
+        pub fn last_output(&self) -> Option<&TrackerOutput> {
+            self.last_output.as_ref()
+        }
+
+        /// What the database and the tracker's newest pose predict for a face in the
+        /// camera frame: the reference for the planar ambiguity.
+        fn expected_camera_from_face(
+            &self,
+            aruco_id: u32,
+            stamp_s: f64,
+            pan_rad: f64,
+            tilt_rad: f64,
+        ) -> Option<Pose3> {
+            // The newest published pose, or else the filter's last state (after a loss
+            // the heading changes slowly, and the rotation is what disambiguates).
+            let base = match self.tracker.latest(stamp_s) {
+                Some(p) => p.world_from_base,
+                None => self.tracker.filter()?.pose(),
+            };
+            let db = self.tracker.db();
+            let (cuboid, face) = db.face_near(aruco_id, base.translation.vector.into())?;
+            let world_from_camera =
+                lift(&base, 0.0) * base_from_camera(&self.rig, pan_rad, tilt_rad);
+            Some(world_from_camera.inverse() * world_from_face(cuboid, face))
+        }
+    }
+
+    impl Localizer for ArucoLocalizer {
+        fn name(&self) -> &str {
+            "aruco"
+        }
+
+        fn poll(&mut self, now_s: f64) -> Result<Option<PoseEstimate>, LocalizerError> {
+            if let Some(last_s) = self.last_poll_s
+                && !(now_s.is_finite() && now_s >= last_s)
+            {
+                return Err(LocalizerError::TimeWentBackwards { now_s, last_s });
+            }
+            self.last_poll_s = Some(now_s);
+            let state = self.turret.state().map_err(|e| LocalizerError::Device {
+                device: "turret",
+                reason: e.to_string(),
+            })?;
+            if let Some(h) = &self.pan_tilt {
+                let mut g = h.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                *g = (state.pan_rad, state.tilt_rad);
+            }
+            let frame = match self.camera.grab() {
+                Ok(frame) => frame,
+                Err(CameraError::Stalled { .. }) => {
+                    self.stats.stalls += 1;
+                    if !matches!(self.status, LocalizerStatus::Searching { .. }) {
+                        self.status = LocalizerStatus::Searching { since_s: now_s };
+                    }
+                    return Ok(None);
+                }
+                Err(e) => {
+                    return Err(LocalizerError::Device {
+                        device: "camera",
+                        reason: e.to_string(),
+                    });
+                }
+            };
+            let detections =
+                self.detector
+                    .detect(&frame.image)
+                    .map_err(|e| LocalizerError::Device {
+                        device: "camera",
+                        reason: e.to_string(),
+                    })?;
+            self.stats.frames += 1;
+            if !detections.is_empty() {
+                self.stats.frames_with_detection += 1;
+            }
+            self.stats.detections += detections.len() as u64;
+            let mut observations = Vec::with_capacity(detections.len());
+            for d in &detections {
+                let expected = self.expected_camera_from_face(
+                    d.aruco_id,
+                    frame.stamp_s,
+                    state.pan_rad,
+                    state.tilt_rad,
+                );
+                let Some(chosen) = choose_solution(&d.solutions, expected.as_ref()) else {
+                    continue;
+                };
+                if chosen.camera_from_face != d.camera_from_face {
+                    self.stats.ambiguity_flips += 1;
+                }
+                observations.push(FaceObservation {
+                    stamp_s: frame.stamp_s,
+                    aruco_id: d.aruco_id,
+                    camera_from_face: chosen.camera_from_face,
+                    pan_rad: state.pan_rad,
+                    tilt_rad: state.tilt_rad,
+                });
+            }
+            let out = self.tracker.observe(frame.stamp_s, &observations);
+            self.turret
+                .command(out.turret.pan_rad, out.turret.tilt_rad)
+                .map_err(|e| LocalizerError::Device {
+                    device: "turret",
+                    reason: e.to_string(),
+                })?;
+            if out.flags.handed_over {
+                self.stats.handovers += 1;
+            }
+            self.status = match out.status {
+                TrackerStatus::Starting => LocalizerStatus::Starting,
+                TrackerStatus::Tracking { cuboid } | TrackerStatus::Coasting { cuboid, .. } => {
+                    LocalizerStatus::Tracking { marker_id: cuboid }
+                }
+                TrackerStatus::Searching { since_s } => {
+                    self.stats.searching_frames += 1;
+                    LocalizerStatus::Searching { since_s }
+                }
+            };
+            let pose = out
+                .pose
+                .filter(|p| p.stamp_s > self.last_published_s && p.stamp_s <= now_s);
+            if let Some(p) = &pose {
+                self.last_published_s = p.stamp_s;
+                self.stats.published += 1;
+            }
+            self.last_output = Some(out);
+            Ok(pose)
+        }
+
+        fn status(&self) -> LocalizerStatus {
+            self.status
+        }
+    }
+}
+
+/// The simulated walk down the demo corridor with the rendered camera, the real
+/// detector, the tracker and the sim turret.
+#[cfg(all(test, feature = "opencv"))]
+mod tests {
+    use std::sync::{Arc, Mutex};
+
+    use nalgebra::Vector3;
+    use waymark_maps::pose::{Pose3, heading, pose2};
+    use waymark_maps::survey::RigGeometry;
+
+    use super::*;
+    use crate::localizer::{Localizer, LocalizerStatus};
+    use crate::sim::camera::{RenderConfig, SharedPanTilt, SimCamera};
+    use crate::sim::{Body, SimContext};
+    use crate::tracker::{MarkerTracker, TrackerConfig};
+    use crate::turret::sim::{SimTurret, SimTurretConfig};
+    use crate::vision::camera::{Camera, CameraError, Frame};
+    use crate::vision::detect::{Detector, DetectorConfig, RoiConfig};
+    use crate::vision::intrinsics::Intrinsics;
+    use opencv::core::{Scalar, no_array};
+    use opencv::prelude::*;
+
+    /// A camera whose lens is covered from `from_s` to `to_s`: the forced loss.
+    struct Covered {
+        inner: SimCamera,
+        from_s: f64,
+        to_s: f64,
+    }
+
+    impl Camera for Covered {
+        fn name(&self) -> &str {
+            "covered sim camera"
+        }
+        fn grab(&mut self) -> Result<Frame, CameraError> {
+            let mut frame = self.inner.grab()?;
+            if (self.from_s..self.to_s).contains(&frame.stamp_s) {
+                frame
+                    .image
+                    .set_to(&Scalar::all(0.0), &no_array())
+                    .map_err(|e| CameraError::Failed {
+                        reason: e.to_string(),
+                        camera: "covered".to_owned(),
+                    })?;
+            }
+            Ok(frame)
+        }
+    }
+
+    fn helmet() -> RigGeometry {
+        RigGeometry {
+            base_from_turret: Pose3::translation(0.0, 0.0, 1.75),
+            camera_offset_m: Vector3::new(0.03, 0.0, 0.05),
+        }
+    }
+
+    #[test]
+    fn corridor_walk_tracks_hands_over_and_reacquires_after_a_forced_loss() {
+        let ctx = SimContext::demo();
+        let (y, x0, x1, speed) = (1.075, 3.0, 19.0, 1.0);
+        let (cover_from, cover_to) = (8.0, 9.0);
+        ctx.body.set(Body {
+            pose: pose2(x0, y, 0.0),
+            stamp_s: 0.0,
+        });
+        let rig = helmet();
+        let intrinsics = Intrinsics::pinhole(1400.0, 1400.0, 959.5, 539.5);
+        let pan_tilt: SharedPanTilt = Arc::new(Mutex::new((0.0, 0.0)));
+        let camera = Covered {
+            inner: SimCamera::new(
+                ctx.clone(),
+                rig,
+                Arc::clone(&pan_tilt),
+                intrinsics.clone(),
+                RenderConfig::default(),
+            ),
+            from_s: cover_from,
+            to_s: cover_to,
+        };
+        let markers = ctx.world.markers.clone();
+        let mut detector_cfg =
+            DetectorConfig::new(markers.dictionary.parse().unwrap(), markers.marker_length_m);
+        detector_cfg.roi = Some(RoiConfig::default());
+        let detector = Detector::new(detector_cfg, &intrinsics).unwrap();
+        let turret = SimTurret::new(ctx.clone(), SimTurretConfig::default()).unwrap();
+        let tracker = MarkerTracker::new(markers, rig, TrackerConfig::default());
+        let mut loc = ArucoLocalizer::new(
+            Box::new(camera),
+            Box::new(turret),
+            detector,
+            tracker,
+            rig,
+            Some(pan_tilt),
+        );
+        let dt = 1.0 / 15.0;
+        let mut errors = Vec::new();
+        let mut heading_errors = Vec::new();
+        let mut reacquired_s = None;
+        let started = std::time::Instant::now();
+        let mut k = 0u32;
+        loop {
+            let t = f64::from(k) * dt;
+            let x = x0 + speed * t;
+            if x > x1 {
+                break;
+            }
+            let truth = pose2(x, y, 0.0);
+            ctx.body.set(Body {
+                pose: truth,
+                stamp_s: t,
+            });
+            if let Some(p) = loc.poll(t).unwrap() {
+                // Never a pose from a covered camera.
+                assert!(
+                    !(cover_from..cover_to).contains(&p.stamp_s),
+                    "published at {} while covered",
+                    p.stamp_s
+                );
+                assert!(!matches!(loc.status(), LocalizerStatus::Searching { .. }));
+                let e = (p.world_from_base.translation.vector - truth.translation.vector).norm();
+                if std::env::var_os("WAYMARK_DEBUG_WALK").is_some() {
+                    eprintln!(
+                        "t {t:.2} truth x {x:.2} est {:.2},{:.2} err {e:.2} status {:?} out {:?}",
+                        p.world_from_base.translation.x,
+                        p.world_from_base.translation.y,
+                        loc.status(),
+                        loc.last_output()
+                            .map(|o| (o.turret.pan_rad, o.turret.tilt_rad))
+                    );
+                }
+                errors.push(e);
+                heading_errors.push(
+                    waymark_maps::angle::difference(heading(&p.world_from_base), heading(&truth))
+                        .abs(),
+                );
+                if p.stamp_s >= cover_to && reacquired_s.is_none() {
+                    reacquired_s = Some(p.stamp_s - cover_to);
+                }
+            }
+            k += 1;
+        }
+        let n = errors.len() as f64;
+        let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+        let max = errors.iter().copied().fold(0.0, f64::max);
+        let heading_rmse = (heading_errors.iter().map(|e| e * e).sum::<f64>() / n)
+            .sqrt()
+            .to_degrees();
+        let stats = loc.stats();
+        println!(
+            "corridor walk {x0}→{x1} m at {speed} m/s, {} frames in {:.1} s wall: {} poses, \
+             RMSE {:.1} cm (max {:.1} cm), heading RMSE {:.2}°, {} hand-overs, \
+             {} ambiguity flips, reacquired {:?} s after the lens was uncovered, {:?}",
+            stats.frames,
+            started.elapsed().as_secs_f64(),
+            stats.published,
+            100.0 * rmse,
+            100.0 * max,
+            heading_rmse,
+            stats.handovers,
+            stats.ambiguity_flips,
+            reacquired_s,
+            stats,
+        );
+        assert!(stats.published as f64 > 0.5 * f64::from(k), "{stats:?}");
+        assert!(rmse <= 0.05, "RMSE {rmse} m");
+        assert!(stats.handovers >= 2, "{stats:?}");
+        let reacquired = reacquired_s.expect("never reacquired");
+        assert!(reacquired < 3.0, "reacquired after {reacquired} s");
+    }
+}
