@@ -633,6 +633,14 @@ pub struct AccuracyCell {
     /// Per detected draw: RMS distance of the detected corners from the true ones,
     /// pixels.
     pub corner_errors_px: Vec<f64>,
+    /// Per detected draw: the error of the camera's position on the floor recovered
+    /// from the face (`world_from_face · estimate⁻¹`), metres — what localization
+    /// suffers: it includes the rotation error times the distance.
+    pub position_errors_m: Vec<f64>,
+    /// Per detected draw: the same after the tracker's Kalman filter
+    /// ([`crate::tracker::filter::PoseFilter`]) fused the draws so far, fed at 15 Hz as a
+    /// standing wearer would see them, metres.
+    pub filtered_position_errors_m: Vec<f64>,
 }
 
 impl AccuracyCell {
@@ -738,7 +746,16 @@ pub fn accuracy_table(cfg: &AccuracyConfig) -> Result<Vec<AccuracyCell>, VisionE
                 heading_errors_rad: Vec::new(),
                 rotation_errors_rad: Vec::new(),
                 corner_errors_px: Vec::new(),
+                position_errors_m: Vec::new(),
+                filtered_position_errors_m: Vec::new(),
             };
+            let wff = world_from_camera * truth;
+            let floor = |p: &Pose3| {
+                let x = p.rotation * Vector3::z();
+                waymark_maps::pose::pose2(p.translation.x, p.translation.y, x.y.atan2(x.x))
+            };
+            let true_floor = floor(&world_from_camera);
+            let mut filter: Option<crate::tracker::filter::PoseFilter> = None;
             for draw in 0..cfg.draws {
                 let mut render = cfg.render.clone();
                 render.noise_seed = render.noise_seed.wrapping_add(u64::from(draw));
@@ -764,6 +781,28 @@ pub fn accuracy_table(cfg: &AccuracyConfig) -> Result<Vec<AccuracyCell>, VisionE
                     .map(|(c, t)| (c[0] - t[0]).powi(2) + (c[1] - t[1]).powi(2))
                     .sum();
                 cell.corner_errors_px.push((sq / 4.0).sqrt());
+                let seen = floor(&(wff * est.inverse()));
+                let err = |p: &waymark_maps::pose::Pose2| {
+                    (p.translation.vector - true_floor.translation.vector).norm()
+                };
+                cell.position_errors_m.push(err(&seen));
+                let stamp_s = f64::from(draw) / 15.0;
+                match filter.as_mut() {
+                    Some(f) => {
+                        f.update(&seen, distance_m, stamp_s);
+                    }
+                    None => {
+                        filter = Some(crate::tracker::filter::PoseFilter::new(
+                            crate::tracker::filter::FilterConfig::default(),
+                            &seen,
+                            distance_m,
+                            stamp_s,
+                        ));
+                    }
+                }
+                if let Some(f) = &filter {
+                    cell.filtered_position_errors_m.push(err(&f.pose()));
+                }
             }
             cells.push(cell);
         }
@@ -776,13 +815,13 @@ pub fn accuracy_table(cfg: &AccuracyConfig) -> Result<Vec<AccuracyCell>, VisionE
 /// the absolute error, and the signed mean as bias), and the RMS corner error (px).
 pub fn format_accuracy_table(cells: &[AccuracyCell]) -> String {
     let mut out = String::from(
-        "| distance | angle | side px | detected | t mean cm | t RMSE cm | heading mean° | heading bias° | heading RMSE° | corner RMS px |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+        "| distance | angle | side px | detected | t mean cm | t RMSE cm | heading mean° | heading bias° | heading RMSE° | corner RMS px | position RMSE cm (raw) | position RMSE cm (filtered) |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for c in cells {
         let abs_heading: Vec<f64> = c.heading_errors_rad.iter().map(|e| e.abs()).collect();
         out.push_str(&format!(
-            "| {:.2} m | {:.0}° | {:.1} | {}/{} | {:.2} | {:.2} | {:.2} | {:+.2} | {:.2} | {:.3} |\n",
+            "| {:.2} m | {:.0}° | {:.1} | {}/{} | {:.2} | {:.2} | {:.2} | {:+.2} | {:.2} | {:.3} | {:.2} | {:.2} |\n",
             c.distance_m,
             c.angle_deg,
             c.side_px,
@@ -794,6 +833,8 @@ pub fn format_accuracy_table(cells: &[AccuracyCell]) -> String {
             mean(&c.heading_errors_rad).to_degrees(),
             rmse(&c.heading_errors_rad).to_degrees(),
             rmse(&c.corner_errors_px),
+            100.0 * rmse(&c.position_errors_m),
+            100.0 * rmse(&c.filtered_position_errors_m),
         ));
     }
     out
