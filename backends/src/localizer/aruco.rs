@@ -2,7 +2,7 @@
 //! tracker and the turret, in one loop (the paper's "PT Camera Module" and "Marker
 //! Tracker").
 //!
-//! Each [`Localizer::poll`]:
+//! Each [`Localizer::poll`](crate::localizer::Localizer::poll):
 //! 1. reads the turret's state (pan and tilt at the frame) — a rendered simulation
 //!    camera is told the same pan and tilt through its shared handle;
 //! 2. grabs a frame (a camera that delivers nothing within its stall timeout is
@@ -10,7 +10,7 @@
 //! 3. detects the faces (`vision::detect`: adaptive corner refinement, region of
 //!    interest, both IPPE solutions) and resolves the planar ambiguity of each against
 //!    what the marker database and the tracker's last pose predict;
-//! 4. hands the observations to the [`MarkerTracker`] (nearest marker with the 20 cm
+//! 4. hands the observations to the [`MarkerTracker`](crate::tracker::MarkerTracker) (nearest marker with the 20 cm
 //!    hysteresis, constant-velocity Kalman filter with outlier gating, sweep when lost,
 //!    suspect faces excluded);
 //! 5. sends the tracker's turret command;
