@@ -9,6 +9,7 @@
 //! | [`detect`] | the [`Detector`]: ArUco detection, corner refinement scaled to the marker, optional ArUco3 fast mode and region-of-interest tracking, IPPE pose with both solutions |
 //! | [`intrinsics`] | [`Intrinsics`] read from OpenCV FileStorage (YAML or XML) |
 //! | [`dictionary`] | [`Dictionary`] names as OpenCV spells them |
+//! | [`mosse`] | [`mosse::MosseBridge`]: a MOSSE tracker that bridges the frames in which detection misses the marker |
 //!
 //! This is OpenCV 4.6's contrib `aruco` API (Debian 12). OpenCV 4.7+ moved detection to
 //! `objdetect::ArucoDetector`; only [`detect`] would change.
@@ -17,6 +18,7 @@ pub mod camera;
 pub mod detect;
 pub mod dictionary;
 pub mod intrinsics;
+pub mod mosse;
 
 use std::path::{Path, PathBuf};
 
