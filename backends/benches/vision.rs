@@ -6,6 +6,9 @@
 //! clutter for DICT_4X4_50) stretched to 1920×1080, with one DICT_4X4_50 marker of
 //! 160 px pasted in; a flat grey frame when the sample is absent.
 //!
+//! The `mosse` group times [`MosseBridge`] on the same frame and on a copy shifted by
+//! (3, 1) px (the turret panning), with the marker's true corners.
+//!
 //! Run: `cargo bench -p waymark-backends --features opencv --bench vision`
 
 #![allow(
@@ -18,6 +21,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use waymark_backends::vision::mosse::{MosseBridge, MosseConfig};
 use waymark_backends::vision::opencv::core::{
     self, Mat, Point2f, Point3f, Rect, Scalar, Size, Vector,
 };
@@ -160,5 +164,90 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
+/// The bench frame's marker corners (ArUco order), pixels.
+fn corners() -> [[f64; 2]; 4] {
+    let (x, y, s) = (1540.0, 340.0, f64::from(SIDE_PX));
+    [[x, y], [x + s, y], [x + s, y + s], [x, y + s]]
+}
+
+/// `img` translated by (`dx`, `dy`) px, edges replicated.
+fn shifted(img: &Mat, dx: f64, dy: f64) -> Mat {
+    let m = Mat::from_slice_2d(&[[1.0, 0.0, dx], [0.0, 1.0, dy]]).unwrap();
+    let mut out = Mat::default();
+    imgproc::warp_affine(
+        img,
+        &mut out,
+        &m,
+        img.size().unwrap(),
+        imgproc::INTER_LINEAR,
+        core::BORDER_REPLICATE,
+        Scalar::default(),
+    )
+    .unwrap();
+    out
+}
+
+fn mosse(c: &mut Criterion) {
+    let a = frame();
+    let b = shifted(&a, 3.0, 1.0);
+    let at_a = corners();
+    let at_b = at_a.map(|[x, y]| [x + 3.0, y + 1.0]);
+    let config = MosseConfig {
+        max_bridged_frames: u32::MAX,
+        reinit_every_frames: u32::MAX,
+        ..MosseConfig::default()
+    };
+
+    let mut group = c.benchmark_group("mosse");
+    group
+        .sample_size(30)
+        .measurement_time(Duration::from_secs(5));
+
+    // A fresh initialisation: MOSSE init plus the calibration update.
+    let mut fresh = MosseBridge::new(config);
+    group.bench_function("start_1080p", |bench| {
+        bench.iter(|| {
+            fresh.reset();
+            fresh.start(black_box(&a), &at_a, 7).unwrap();
+        })
+    });
+    assert_eq!(
+        fresh.tracked_id(),
+        Some(7),
+        "MOSSE must hold the bench marker"
+    );
+
+    // A detection that agrees with the running tracker: one update, no re-init.
+    let mut kept = MosseBridge::new(config);
+    kept.start(&a, &at_a, 7).unwrap();
+    let inits = kept.initialisations();
+    let mut flip = false;
+    group.bench_function("start_agreeing_1080p", |bench| {
+        bench.iter(|| {
+            flip = !flip;
+            let (img, at) = if flip { (&b, &at_b) } else { (&a, &at_a) };
+            kept.start(black_box(img), at, 7).unwrap();
+        })
+    });
+    assert_eq!(
+        kept.initialisations(),
+        inits,
+        "agreeing starts must not re-init"
+    );
+
+    // Bridging: the marker moves 3.2 px between consecutive frames.
+    let mut bridge = MosseBridge::new(config);
+    bridge.start(&a, &at_a, 7).unwrap();
+    let mut flip = false;
+    group.bench_function("update_1080p", |bench| {
+        bench.iter(|| {
+            flip = !flip;
+            let img = if flip { &b } else { &a };
+            bridge.bridge(black_box(img)).unwrap().unwrap()
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench, mosse);
 criterion_main!(benches);
