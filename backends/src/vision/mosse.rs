@@ -47,6 +47,13 @@
 //! with 0.5, 0.75 and 1.0, and never with margin 0; hence the default margin 0.5. Box
 //! edges are rounded outwards to whole pixels (fractional boxes lost more starts).
 //!
+//! The margin also sets the cost, since MOSSE correlates the whole box. Measured on
+//! the test sequence in a release build, 2 cores at a load average of about 4: margin
+//! 0.1 (a 192 px box) start 11 ms, update 1.6 ms; 0.2 (225 px) 15 ms, 2.8 ms; 0.3
+//! (256 px) 15 ms, 2.9 ms; 0.5 (320 px) 26 ms, 4.4 ms; 1.0 (480 px) 77 ms, 12 ms.
+//! A start includes the calibration update. A smaller margin also shrinks the search
+//! window, and with it the largest motion between frames that MOSSE can follow.
+//!
 //! When the marker vanishes (the textured background alone), MOSSE reports it lost on
 //! the first blank frame in the tests rather than drifting to a wrong box; at worst a
 //! bridge ends after [`MosseConfig::max_bridged_frames`].
