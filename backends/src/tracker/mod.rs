@@ -82,6 +82,11 @@ pub struct TrackerConfig {
     pub jump_margin_m: f64,
     /// See `max_speed_m_s` (default 3).
     pub confirm_jump_frames: u32,
+    /// After the filter (re)starts, no pose is published until this many frames in a row
+    /// have had an accepted measurement (default 2): one frame is never enough to trust
+    /// a fresh start (a misread id, the wrong side of the planar ambiguity); a second
+    /// that passes the gate is.
+    pub confirm_after_init_frames: u32,
     /// The Kalman filter.
     pub filter: FilterConfig,
     /// The search sweep.
@@ -102,6 +107,7 @@ impl Default for TrackerConfig {
             max_speed_m_s: 2.0,
             jump_margin_m: 1.0,
             confirm_jump_frames: 3,
+            confirm_after_init_frames: 2,
             filter: FilterConfig::default(),
             sweep: SweepConfig::default(),
             health: HealthConfig::default(),
@@ -220,6 +226,8 @@ pub struct MarkerTracker {
     /// A re-acquisition held back by the plausibility gate: the pose, and how many
     /// consecutive frames agreed with it.
     pending_jump: Option<(Pose2, u32)>,
+    /// Consecutive frames with an accepted measurement since the filter (re)started.
+    accepted_frames_since_init: u32,
     last_published: Option<PoseEstimate>,
     health: MapHealth,
     command: TurretCommand,
@@ -246,6 +254,7 @@ impl MarkerTracker {
             search: None,
             rejected_streak: 0,
             pending_jump: None,
+            accepted_frames_since_init: 0,
             last_published: None,
             command: TurretCommand {
                 pan_rad: 0.0,
@@ -664,9 +673,18 @@ impl MarkerTracker {
             TrackerStatus::Starting => self.command,
         };
 
-        // Publish.
+        // Publish, once a (re)start is confirmed.
+        if flags.reinitialised {
+            self.accepted_frames_since_init = 0;
+        }
+        if accepted.is_some() {
+            self.accepted_frames_since_init += 1;
+        } else {
+            self.accepted_frames_since_init = 0;
+        }
+        let confirmed = self.accepted_frames_since_init >= self.cfg.confirm_after_init_frames;
         let mut pose = None;
-        if let (Some(m), Some(f)) = (accepted, &self.filter) {
+        if let (Some(m), Some(f), true) = (accepted, &self.filter, confirmed) {
             let stamp_s = f.stamp_s();
             let age_s = frame_stamp_s - stamp_s;
             let newer = self.last_published.is_none_or(|p| stamp_s > p.stamp_s);

@@ -720,11 +720,22 @@ fn an_implausible_reacquisition_is_held_back_until_confirmed() {
     let out = tracker.observe(t, &misread(t));
     assert!(out.pose.is_none(), "{:?}", out.pose);
     assert_eq!(out.flags.implausible_jumps, 1);
-    // The true faces restart the filter where the wearer is.
+    // The true faces restart the filter where the wearer is; the restart is published
+    // once a second frame confirms it.
     let t2 = t + 1.0 / FPS;
     let obs = camera.see(&truth, last.pan_rad, last.tilt_rad, t2, &mut Noise::none());
     let out = tracker.observe(t2, &obs);
-    let p = out.pose.expect("no pose from the true faces");
+    assert!(
+        out.flags.reinitialised && out.pose.is_none(),
+        "{:?}",
+        out.pose
+    );
+    let t3 = t2 + 1.0 / FPS;
+    let obs = camera.see(&truth, last.pan_rad, last.tilt_rad, t3, &mut Noise::none());
+    let p = tracker
+        .observe(t3, &obs)
+        .pose
+        .expect("no pose from the true faces");
     assert!(err_m(&p.world_from_base, &truth) < 0.05);
     // A relocation: three agreeing far frames in a row.
     let mut tracker = MarkerTracker::new(db.clone(), helmet(), TrackerConfig::default());
@@ -737,9 +748,10 @@ fn an_implausible_reacquisition_is_held_back_until_confirmed() {
         |_| false,
     );
     let mut published = Vec::new();
-    for k in 0..3 {
+    for k in 0..4 {
         let s = t + f64::from(k) / FPS;
         published.push(tracker.observe(s, &misread(s)).pose.is_some());
     }
-    assert_eq!(published, [false, false, true]);
+    // Held back twice, restarted on the third, published on the fourth.
+    assert_eq!(published, [false, false, false, true]);
 }
