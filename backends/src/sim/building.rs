@@ -139,17 +139,18 @@ pub fn start_pose() -> Pose2 {
     pose2(0.8, MAIN_CENTRE_Y_M, 0.0)
 }
 
-/// An axis-aligned rectangle of the floor, world metres.
+/// An axis-aligned rectangle of the floor, world metres (the simulated sites are drawn
+/// with it).
 #[derive(Clone, Copy, Debug)]
-struct Rect {
-    x0: f64,
-    y0: f64,
-    x1: f64,
-    y1: f64,
+pub(super) struct Rect {
+    pub(super) x0: f64,
+    pub(super) y0: f64,
+    pub(super) x1: f64,
+    pub(super) y1: f64,
 }
 
 impl Rect {
-    fn grown(self, by: f64) -> Rect {
+    pub(super) fn grown(self, by: f64) -> Rect {
         Rect {
             x0: self.x0 - by,
             y0: self.y0 - by,
@@ -258,7 +259,7 @@ fn walkable_rects() -> Vec<Rect> {
 
 /// Fills the cells of a rectangle (edges rounded to cell boundaries), writing `value`
 /// only where `only_over` accepts the old value.
-fn fill(grid: &mut OccupancyGrid, r: Rect, value: i8, only_over: impl Fn(i8) -> bool) {
+pub(super) fn fill(grid: &mut OccupancyGrid, r: Rect, value: i8, only_over: impl Fn(i8) -> bool) {
     let to_cell = |v: f64, o: f64| ((v - o) / grid.resolution).round().max(0.0) as usize;
     let (ox, oy) = (grid.origin[0], grid.origin[1]);
     let (cx0, cx1) = (to_cell(r.x0, ox), to_cell(r.x1, ox).min(grid.width));
@@ -448,10 +449,17 @@ fn markers() -> MarkerDb {
 /// `nearest_marker` filled (the nearest cuboid in sight of the approach point), and the
 /// marker database.
 pub fn demo_building() -> SimBuilding {
-    let grid = ground_truth();
-    let markers = markers();
+    assemble(ground_truth(), markers(), destinations())
+}
+
+/// A simulated site from its ground truth, markers and destinations: each destination's
+/// `nearest_marker` is filled with the nearest cuboid in sight of its approach point.
+pub(super) fn assemble(
+    grid: OccupancyGrid,
+    markers: MarkerDb,
+    mut destinations: Vec<Destination>,
+) -> SimBuilding {
     let world = SimWorld::new(grid, markers);
-    let mut destinations = destinations();
     for d in &mut destinations {
         d.nearest_marker = world
             .nearest_visible(d.goal(), TRACKING_RANGE_M)

@@ -55,9 +55,8 @@ use waymark_maps::markers::{Cuboid, Face, MarkerDb};
 use waymark_maps::pose::{Pose2, pose2};
 
 use super::building::{
-    MARKER_HEIGHT_M, MARKER_LENGTH_M, RESOLUTION_M, SimBuilding, TRACKING_RANGE_M, WALL_M,
+    MARKER_HEIGHT_M, MARKER_LENGTH_M, RESOLUTION_M, Rect, SimBuilding, WALL_M, assemble, fill,
 };
-use super::world::SimWorld;
 
 /// Width of the lab (west–east), metres.
 pub const LAB_WIDTH_M: f64 = 15.5;
@@ -151,25 +150,7 @@ const CUBOID_SPOTS: [(f64, f64); 18] = [
     (14.2, 8.6),
 ];
 
-/// An axis-aligned rectangle of the floor, world metres (as in `building.rs`).
-#[derive(Clone, Copy, Debug)]
-struct Rect {
-    x0: f64,
-    y0: f64,
-    x1: f64,
-    y1: f64,
-}
-
 impl Rect {
-    fn grown(self, by: f64) -> Rect {
-        Rect {
-            x0: self.x0 - by,
-            y0: self.y0 - by,
-            x1: self.x1 + by,
-            y1: self.y1 + by,
-        }
-    }
-
     /// A vertical partition centred on `x`, from `y0` to `y1`.
     fn partition_x(x: f64, y0: f64, y1: f64) -> Rect {
         Rect {
@@ -177,22 +158,6 @@ impl Rect {
             y0,
             x1: x + PARTITION_M / 2.0,
             y1,
-        }
-    }
-}
-
-/// Fills the cells of a rectangle (edges rounded to cell boundaries), writing `value`
-/// only where `only_over` accepts the old value (as in `building.rs`).
-fn fill(grid: &mut OccupancyGrid, r: Rect, value: i8, only_over: impl Fn(i8) -> bool) {
-    let to_cell = |v: f64, o: f64| ((v - o) / grid.resolution).round().max(0.0) as usize;
-    let (ox, oy) = (grid.origin[0], grid.origin[1]);
-    let (cx0, cx1) = (to_cell(r.x0, ox), to_cell(r.x1, ox).min(grid.width));
-    let (cy0, cy1) = (to_cell(r.y0, oy), to_cell(r.y1, oy).min(grid.height));
-    for y in cy0..cy1 {
-        for x in cx0..cx1 {
-            if grid.get((x, y)).is_some_and(&only_over) {
-                grid.set((x, y), value);
-            }
         }
     }
 }
@@ -392,24 +357,13 @@ pub fn lab_start_pose() -> Pose2 {
 /// `nearest_marker` filled (the nearest cuboid in sight of the approach point), and the
 /// marker database.
 pub fn lab_building() -> SimBuilding {
-    let world = SimWorld::new(ground_truth(), markers());
-    let mut destinations = destinations();
-    for d in &mut destinations {
-        d.nearest_marker = world
-            .nearest_visible(d.goal(), TRACKING_RANGE_M)
-            .map(|(id, _)| id);
-    }
-    let SimWorld { grid, markers } = world;
-    SimBuilding {
-        grid,
-        destinations,
-        markers,
-    }
+    assemble(ground_truth(), markers(), destinations())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::building::TRACKING_RANGE_M;
     use std::collections::HashSet;
 
     #[test]
