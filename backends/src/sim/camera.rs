@@ -1185,29 +1185,4 @@ mod tests {
         // 2 m, 55°: the heading is good to a degree.
         assert!(rmse(&cells[1].heading_errors_rad).to_degrees() < 1.0);
     }
-
-    /// The full table of the issue; run with
-    /// `cargo test -p waymark-backends --features opencv --release -- --ignored --nocapture accuracy_table_full`.
-    #[test]
-    #[ignore = "renders 180 frames; run on demand"]
-    fn accuracy_table_full() {
-        let draws = std::env::var("WAYMARK_ACCURACY_DRAWS")
-            .ok()
-            .and_then(|d| d.parse().ok())
-            .unwrap_or(10);
-        for below in [0.0, 0.8] {
-            let cfg = AccuracyConfig {
-                draws,
-                camera_below_m: below,
-                ..AccuracyConfig::default()
-            };
-            let start = std::time::Instant::now();
-            let cells = accuracy_table(&cfg).unwrap();
-            println!(
-                "camera {below} m below the face centre, {draws} draws per cell ({:.1} s):\n{}",
-                start.elapsed().as_secs_f64(),
-                format_accuracy_table(&cells)
-            );
-        }
-    }
 }

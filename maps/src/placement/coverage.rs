@@ -1144,58 +1144,6 @@ mod tests {
         assert_eq!(fast_n, true_n, "recall {recall}");
     }
 
-    /// Visibility timing and a checksum on the 21 000 m² building (release:
-    /// `cargo test --release -p waymark-maps --lib -- --ignored --nocapture visibility_timing`).
-    #[test]
-    #[ignore = "slow; prints timings"]
-    fn big_building_visibility_timing() {
-        let g = crate::synth::building_m2(21000.0, 0.05, 1);
-        let t0 = std::time::Instant::now();
-        let mut vis = Visibility::new(&g, 4.25).unwrap_or_else(|e| panic!("{e}"));
-        println!(
-            "table: {} offsets, {} rest cells, {:.2} s",
-            vis.table().len(),
-            vis.table().extra_checks(),
-            t0.elapsed().as_secs_f64()
-        );
-        let cells: Vec<Cell> = (0..g.height)
-            .step_by(23)
-            .flat_map(|y| (0..g.width).step_by(23).map(move |x| (x, y)))
-            .filter(|&c| g.is_free(c))
-            .collect();
-        let fnv = |h: u64, i: u32| (h ^ u64::from(i)).wrapping_mul(0x100_0000_01b3);
-        let (mut hash, mut total) = (0xcbf2_9ce4_8422_2325u64, 0usize);
-        let t0 = std::time::Instant::now();
-        vis.visible_cells_batch(&cells, |_, i| {
-            total += 1;
-            hash = fnv(hash, i);
-        });
-        let dt = t0.elapsed().as_secs_f64();
-        println!(
-            "batched: {} cells in {:.2} s = {:.1} µs each, {total} visible, hash {hash:016x}",
-            cells.len(),
-            dt,
-            1e6 * dt / cells.len() as f64,
-        );
-        let mut buf = Vec::new();
-        let (mut hash, mut total) = (0xcbf2_9ce4_8422_2325u64, 0usize);
-        let some = &cells[..cells.len().min(2000)];
-        let t0 = std::time::Instant::now();
-        for &c in some {
-            buf.clear();
-            vis.visible_cells(c, &mut buf);
-            total += buf.len();
-            hash = buf.iter().fold(hash, |h, &i| fnv(h, i));
-        }
-        let dt = t0.elapsed().as_secs_f64();
-        println!(
-            "single: {} cells in {:.2} s = {:.1} µs each, {total} visible, hash {hash:016x}",
-            some.len(),
-            dt,
-            1e6 * dt / some.len() as f64,
-        );
-    }
-
     #[test]
     fn errors() {
         let g = OccupancyGrid::new(10, 10, 0.1, [0.0, 0.0], OCCUPIED);
