@@ -26,7 +26,13 @@ step "system packages"
 # its contrib modules, and clang + libclang for the binding generator.
 missing=()
 if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then missing+=(fonts-dejavu-core); fi
-for pkg in libopencv-dev clang libclang-dev; do
+# The voice features (all-features runs) need PocketSphinx with its US English model and
+# test data, libespeak-ng, speech-dispatcher with its espeak-ng module, ALSA headers, and
+# sox + espeak-ng for the fixtures script.
+for pkg in libopencv-dev clang libclang-dev pkg-config \
+  libpocketsphinx-dev pocketsphinx-en-us pocketsphinx-testdata \
+  espeak-ng libespeak-ng-dev speech-dispatcher speech-dispatcher-espeak-ng libspeechd-dev \
+  libasound2-dev sox; do
   if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
     missing+=("$pkg")
   fi
@@ -42,6 +48,12 @@ if [ "${#missing[@]}" -gt 0 ]; then
     echo "skip, and the all-features steps need libopencv-dev, clang and libclang-dev"
   fi
 fi
+
+step "libvosk (PyPI wheel vosk==0.3.45)"
+# The `vosk` feature links libvosk.so from the PyPI wheel; build.rs files find it through
+# $VOSK_LIB_DIR (search path + rpath). Fetched once into the cache.
+export VOSK_LIB_DIR="${VOSK_LIB_DIR:-$HOME/.cache/waymark-vosk/0.3.45}"
+scripts/fetch-vosk.sh "$VOSK_LIB_DIR"
 
 step "format"
 cargo fmt --all --check

@@ -11,6 +11,9 @@
 //! | [`prompt`] | what the dialog wants said ([`Prompt`]), as data |
 //! | [`phrasing`] | the one place where English lives ([`Phraser`]) |
 //! | [`dialog`] | the pure state machine ([`Dialog`]): events in, actions out |
+//! | [`audio`] | [`audio::Pcm`] buffers, WAV files, resampling; live devices (`cpal`) |
+//! | [`asr`] | speech in: [`asr::Recognizer`] (pocketsphinx, vosk, text) |
+//! | [`speech`] | speech out: [`speech::Synthesizer`], [`speech::Speaker`] (espeak, tts, text) |
 #![deny(missing_docs)]
 
 pub mod intent;
@@ -22,6 +25,10 @@ pub use matching::{MatchResult, Matcher};
 pub mod dialog;
 pub mod phrasing;
 pub mod prompt;
+
+pub mod asr;
+pub mod audio;
+pub mod speech;
 
 pub use dialog::{Action, Dialog, DialogConfig, Event, PlannedRoute, State, TurretRequest};
 pub use phrasing::{Phraser, Units, Verbosity};
