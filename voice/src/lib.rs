@@ -12,6 +12,7 @@
 //! | [`phrasing`] | the one place where English lives ([`Phraser`]) |
 //! | [`dialog`] | the pure state machine ([`Dialog`]): events in, actions out |
 //! | [`audio`] | [`audio::Pcm`] buffers, WAV files, resampling; live devices (`cpal`) |
+//! | [`vad`] | voice-activity detection and endpointing of the live stream |
 //! | [`asr`] | speech in: [`asr::Recognizer`] (pocketsphinx, vosk, text) |
 //! | [`speech`] | speech out: [`speech::Synthesizer`], [`speech::Speaker`] (espeak, tts, text) |
 #![deny(missing_docs)]
@@ -29,6 +30,7 @@ pub mod prompt;
 pub mod asr;
 pub mod audio;
 pub mod speech;
+pub mod vad;
 
 pub use dialog::{Action, Dialog, DialogConfig, Event, PlannedRoute, State, TurretRequest};
 pub use phrasing::{Phraser, Units, Verbosity};
