@@ -278,7 +278,7 @@ impl Endpointer {
     /// Minimum statistics over blocks of 10 frames.
     fn track_floor(&mut self, level_db: f64) {
         self.block_min = self.block_min.min(level_db);
-        if self.frames_seen % 10 == 0 {
+        if self.frames_seen.is_multiple_of(10) {
             self.block_minima.push_back(self.block_min);
             self.block_min = f64::INFINITY;
             let blocks = (self.cfg.floor_window_s / (10.0 * self.frame_s())).round().max(1.0);
