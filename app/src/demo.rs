@@ -307,7 +307,8 @@ impl Simulation {
         })
     }
 
-    fn note(&mut self, speaker: Speaker, text: String, live: bool) {
+    /// Adds a line to the transcript (and prints it when `live`).
+    pub fn note(&mut self, speaker: Speaker, text: String, live: bool) {
         let line = Line {
             t_s: self.now_s,
             speaker,
@@ -320,46 +321,106 @@ impl Simulation {
     }
 
     /// Executes the dialog's actions, and the events they cause, until none are left.
+    /// Prompts are said (and obeyed) at once.
     fn execute(&mut self, actions: Vec<Action>, wearer: &mut Wearer, live: bool) {
         let mut queue: VecDeque<Action> = actions.into();
         while let Some(action) = queue.pop_front() {
             match action {
                 Action::Say(prompt) => {
-                    let text = self.dialog.phraser().say(&prompt);
-                    let fresh = self
-                        .last_pose_stamp_s
-                        .is_some_and(|s| self.now_s - s <= self.stale_after_s);
-                    self.outcome
-                        .prompts
-                        .push((self.now_s, prompt.clone(), fresh));
+                    let text = self.phrase(&prompt);
+                    self.record_prompt(&prompt);
                     self.note(Speaker::System, text, live);
-                    if let Some(m) = prompt.motion() {
-                        self.walker.command(walker_command(m), self.now_s);
-                    }
+                    self.obey(&prompt);
                     if prompt.expects_answer() {
                         wearer.asked(self.now_s);
                     }
-                    if prompt.is_arrival() {
-                        self.outcome.arrived = true;
-                    }
                 }
-                Action::Plan { from, goals } => {
-                    let result = self.plan_nearest(&from, &goals);
-                    if let Ok(p) = &result {
-                        self.outcome.destination_id = Some(p.destination_id.clone());
-                        self.outcome.route = Some(p.route.clone());
-                    }
-                    queue.extend(self.dialog.handle(Event::Route(result)));
-                }
-                Action::PointTurret(request) => {
-                    tracing::info!(
-                        ?request,
-                        "turret request (the sim localizer needs no turret)"
-                    );
-                }
-                Action::Finished => {}
+                other => queue.extend(self.act(other)),
             }
         }
+    }
+
+    /// The current simulated time, seconds.
+    pub fn now_s(&self) -> f64 {
+        self.now_s
+    }
+
+    /// Starts the conversation.
+    pub fn start(&mut self) -> Vec<Action> {
+        self.dialog.handle(Event::Start)
+    }
+
+    /// The wearer said something.
+    pub fn hear(&mut self, text: String, confidence: f32) -> Vec<Action> {
+        self.dialog.handle(Event::Heard { text, confidence })
+    }
+
+    /// The clock ticked.
+    pub fn tick(&mut self) -> Vec<Action> {
+        self.dialog.handle(Event::Tick(self.now_s))
+    }
+
+    /// A prompt in English.
+    pub fn phrase(&self, prompt: &Prompt) -> String {
+        self.dialog.phraser().say(prompt)
+    }
+
+    /// Notes that `prompt` is being said now, and whether the newest pose was fresh.
+    pub fn record_prompt(&mut self, prompt: &Prompt) {
+        let fresh = self
+            .last_pose_stamp_s
+            .is_some_and(|s| self.now_s - s <= self.stale_after_s);
+        self.outcome
+            .prompts
+            .push((self.now_s, prompt.clone(), fresh));
+    }
+
+    /// The walker does what `prompt` tells it (when it is heard).
+    pub fn obey(&mut self, prompt: &Prompt) {
+        if let Some(m) = prompt.motion() {
+            self.walker.command(walker_command(m), self.now_s);
+        }
+        if prompt.is_arrival() {
+            self.outcome.arrived = true;
+        }
+    }
+
+    /// The transcript so far (notes, and lines said or heard in the demo's own loop).
+    pub fn transcript(&self) -> &[Line] {
+        &self.outcome.transcript
+    }
+
+    /// True once arrival was announced.
+    pub fn arrived(&self) -> bool {
+        self.outcome.arrived
+    }
+
+    /// Executes an action other than `Say`; returns the dialog's answer to it.
+    pub fn act(&mut self, action: Action) -> Vec<Action> {
+        match action {
+            Action::Say(prompt) => vec![Action::Say(prompt)],
+            Action::Plan { from, goals } => {
+                let result = self.plan_nearest(&from, &goals);
+                if let Ok(p) = &result {
+                    self.outcome.destination_id = Some(p.destination_id.clone());
+                    self.outcome.route = Some(p.route.clone());
+                }
+                self.dialog.handle(Event::Route(result))
+            }
+            Action::PointTurret(request) => {
+                tracing::info!(
+                    ?request,
+                    "turret request (the sim localizer needs no turret)"
+                );
+                Vec::new()
+            }
+            Action::Finished => Vec::new(),
+        }
+    }
+
+    /// The destinations of the simulated building.
+    pub fn destinations(&self) -> &[waymark_maps::destination::Destination] {
+        &self.building.destinations
     }
 
     /// Plans to every goal and answers with the nearest by walking distance.
@@ -391,10 +452,11 @@ impl Simulation {
         best.ok_or(first_err.unwrap_or(PlanError::Unreachable))
     }
 
-    /// One simulation step.
-    fn step(&mut self, wearer: &mut Wearer, live: bool) -> anyhow::Result<()> {
-        self.now_s += DT_S;
-        self.walker.step(DT_S, self.now_s);
+    /// Advances the world one step: the walker moves, the localizer is polled and its
+    /// news given to the dialog. Returns the dialog's actions.
+    pub fn advance(&mut self, dt_s: f64, live: bool) -> anyhow::Result<Vec<Action>> {
+        self.now_s += dt_s;
+        self.walker.step(dt_s, self.now_s);
         let mut actions = Vec::new();
         match self
             .localizer
@@ -419,21 +481,25 @@ impl Simulation {
                 }
             }
         }
+        Ok(actions)
+    }
+
+    /// One simulation step.
+    fn step(&mut self, wearer: &mut Wearer, live: bool) -> anyhow::Result<()> {
+        let actions = self.advance(DT_S, live)?;
         self.execute(actions, wearer, live);
         for text in wearer.poll(self.now_s) {
             self.note(Speaker::Wearer, text.clone(), live);
-            let actions = self.dialog.handle(Event::Heard {
-                text,
-                confidence: 1.0,
-            });
+            let actions = self.hear(text, 1.0);
             self.execute(actions, wearer, live);
         }
-        let actions = self.dialog.handle(Event::Tick(self.now_s));
+        let actions = self.tick();
         self.execute(actions, wearer, live);
         Ok(())
     }
 
-    fn finish(mut self) -> (Outcome, SimBuilding, PathGraph) {
+    /// Ends the run: the outcome, the building and the path graph.
+    pub fn finish(mut self) -> (Outcome, SimBuilding, PathGraph) {
         let track: Vec<Pose2> = self.walker.track().iter().map(|p| p.pose).collect();
         self.outcome.walked_m = track
             .windows(2)
@@ -545,19 +611,8 @@ pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
         .map(|l| format!("{l}\n"))
         .collect();
     crate::plan::write_atomic(&args.out.join("transcript.txt"), transcript.as_bytes())?;
-    let mut canvas = Canvas::of_grid(&building.grid, 1400);
-    canvas.graph(&graph);
-    canvas.markers(&building.markers);
-    if let Some(route) = &outcome.route {
-        canvas.polyline(&route.waypoints, canvas.route_width(), colour::ROUTE);
-    }
-    let track: Vec<Point2<f64>> = outcome.track.iter().map(position).collect();
-    canvas.polyline(&track, (canvas.route_width() * 0.6).max(1.0), colour::TRACK);
-    for d in &building.destinations {
-        canvas.disc(d.position, canvas.point_radius(), colour::DESTINATION);
-    }
     let png = args.out.join("demo.png");
-    canvas.save_png(&png)?;
+    save_picture(&png, &outcome, &building, &graph)?;
 
     println!();
     match (&outcome.destination_id, outcome.final_distance_m) {
@@ -586,6 +641,27 @@ pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
         bail!("the simulated walk did not reach its destination");
     }
     Ok(())
+}
+
+/// Draws the map, path graph, markers, route, walked track and destinations to `png`.
+pub fn save_picture(
+    png: &std::path::Path,
+    outcome: &Outcome,
+    building: &SimBuilding,
+    graph: &PathGraph,
+) -> anyhow::Result<()> {
+    let mut canvas = Canvas::of_grid(&building.grid, 1400);
+    canvas.graph(graph);
+    canvas.markers(&building.markers);
+    if let Some(route) = &outcome.route {
+        canvas.polyline(&route.waypoints, canvas.route_width(), colour::ROUTE);
+    }
+    let track: Vec<Point2<f64>> = outcome.track.iter().map(position).collect();
+    canvas.polyline(&track, (canvas.route_width() * 0.6).max(1.0), colour::TRACK);
+    for d in &building.destinations {
+        canvas.disc(d.position, canvas.point_radius(), colour::DESTINATION);
+    }
+    canvas.save_png(png)
 }
 
 /// The interactive demo: lines typed on stdin are what the wearer says; the simulation
