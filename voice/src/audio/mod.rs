@@ -5,7 +5,10 @@
 //! (22 050 Hz from espeak-ng) are resampled with [`resample::to_rate`]. Pure Rust
 //! (`hound`, `rubato`); the live devices sit behind the `cpal` feature.
 
+#[cfg(feature = "cpal")]
+pub mod cpal;
 pub mod resample;
+pub mod streaming;
 pub mod wav;
 
 /// The sample rate of every recognizer input, Hz.
