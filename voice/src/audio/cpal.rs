@@ -108,21 +108,9 @@ fn find_device(name: Option<&str>, dir: Direction) -> Result<(cpal::Device, Stri
     };
     let label = name.unwrap_or("default").to_owned();
     match found {
-        Some(device) => {
-            let usable = match dir {
-                Direction::Input => device.supports_input(),
-                Direction::Output => device.supports_output(),
-            };
-            if usable {
-                Ok((device, label))
-            } else {
-                Err(AudioError::Device(format!(
-                    "audio device \"{label}\" has no {}; devices: {}",
-                    dir.noun(),
-                    device_list().join(", ")
-                )))
-            }
-        }
+        // Whether it has this direction shows when its configurations are listed: cpal's
+        // own flag is not reliable for the `default` device.
+        Some(device) => Ok((device, label)),
         None => Err(AudioError::Device(format!(
             "no {} audio device \"{label}\"; devices: {}",
             dir.noun(),
