@@ -19,6 +19,7 @@
 //! | `playback_to_the_file_device_writes_what_was_played` | the WAV holds the played buffer (16 and 48 kHz) |
 //! | `null_device_opens_both_ways_without_configuration` | `alsa:null` works with no `.asoundrc` |
 //! | `an_unknown_device_is_named_with_the_devices_there_are` | the error names the device and lists others |
+//! | `paced_file_devices_behave_like_a_sound_card` | paced: real-time pace, nothing dropped |
 //! | `speaker_stop_cuts_playback` | `PlaybackSpeaker::stop` ends the prompt early |
 #![cfg(feature = "cpal")]
 
@@ -29,7 +30,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use waymark_voice::audio::cpal::{Microphone, MicrophoneOptions, Playback, PlaybackSpeaker};
+use waymark_voice::audio::cpal::{
+    Microphone, MicrophoneOptions, Playback, PlaybackOptions, PlaybackSpeaker,
+};
 use waymark_voice::audio::{AudioError, Pcm, RATE_HZ, resample, wav};
 use waymark_voice::speech::{SpeakError, Speaker, Synthesizer};
 
@@ -236,7 +239,13 @@ fn playback_to_the_file_device_writes_what_was_played() {
         // At the buffer's own rate, and at the default (48 kHz, resampled).
         for (rate, file) in [(Some(RATE_HZ), "out16.wav"), (None, "out48.wav")] {
             let mut out = match rate {
-                Some(rate) => Playback::open_at_rate(Some("voicetest"), rate),
+                Some(rate) => Playback::open_with(
+                    Some("voicetest"),
+                    &PlaybackOptions {
+                        device_rate_hz: Some(rate),
+                        paced: false,
+                    },
+                ),
                 None => Playback::open(Some("alsa:voicetest")),
             }
             .expect("open");
@@ -301,6 +310,18 @@ fn null_device_opens_both_ways_without_configuration() {
             .expect("play");
         wait_until("null playback to end", || !out.is_playing());
         assert!(out.started_at().is_some());
+        drop(out);
+        // Without configuration ALSA's `default` has no card behind it on a headless
+        // machine: the error says so and lists what there is (a machine with a sound card
+        // opens it).
+        if let Err(e) = Microphone::open(None) {
+            let msg = e.to_string();
+            println!("MESSAGE {msg}");
+            assert!(
+                msg.contains("\"default\"") && msg.contains("alsa:null"),
+                "{msg}"
+            );
+        }
         println!("RESULT null ok");
         return;
     }
@@ -338,6 +359,44 @@ fn an_unknown_device_is_named_with_the_devices_there_are() {
         "an_unknown_device_is_named_with_the_devices_there_are",
         home.path(),
     );
+}
+
+#[test]
+fn paced_file_devices_behave_like_a_sound_card() {
+    let fixture = sampled(RATE_HZ, 0.5);
+    if let Some(dir) = child_dir() {
+        // Default options but paced: no waiting on the consumer, and nothing dropped.
+        let options = MicrophoneOptions {
+            paced: true,
+            ..MicrophoneOptions::default()
+        };
+        let mic = Microphone::open_with(Some("voicetest"), &options).expect("open");
+        let got = capture(&mic, fixture.len());
+        assert_eq!(got, fixture, "paced capture differs");
+        assert_eq!(mic.dropped_samples(), 0);
+        drop(mic);
+        let options = PlaybackOptions {
+            device_rate_hz: Some(RATE_HZ),
+            paced: true,
+        };
+        let mut out = Playback::open_with(Some("voicetest"), &options).expect("open");
+        out.play(&Pcm::new(fixture.clone(), RATE_HZ)).expect("play");
+        wait_until("paced playback to end", || !out.is_playing());
+        drop(out);
+        let rec = wav::read(&dir.join("out.wav")).expect("wav");
+        assert_eq!(played_part(&rec.samples), played_part(&fixture));
+        println!(
+            "RESULT paced: 0.5 s captured exactly, 0 dropped; the WAV holds {:.2} s for 0.5 s played",
+            rec.duration_s()
+        );
+        return;
+    }
+    let home = home_with_asoundrc("out.wav");
+    let mut raw = fixture.clone();
+    raw.extend(vec![0; RATE_HZ as usize]);
+    write_raw(&home.path().join("in.raw"), &raw);
+    let out = run_child("paced_file_devices_behave_like_a_sound_card", home.path());
+    assert!(out.contains("RESULT paced"), "{out}");
 }
 
 /// A synthesizer that says everything as a long tone (no espeak needed).
@@ -410,7 +469,11 @@ fn speaker_stop_cuts_playback() {
             })
             .expect("reader thread")
     };
-    let out = Playback::open_at_rate(Some("voicetest"), RATE_HZ).expect("open");
+    let options = PlaybackOptions {
+        device_rate_hz: Some(RATE_HZ),
+        paced: false,
+    };
+    let out = Playback::open_with(Some("voicetest"), &options).expect("open");
     let mut speaker = PlaybackSpeaker::new(Box::new(Tone { seconds: SECONDS }), out);
     speaker.speak("a long prompt").expect("speak");
     wait_until("the prompt to be heard", || {

@@ -16,7 +16,8 @@
 //! Headless machines have no sound card: `alsa:null` always exists (zeros in, output
 //! discarded), and `packaging/alsa/asoundrc.file` makes a device that captures from a raw
 //! file and plays into a WAV file. Both are unclocked: they run as fast as the consumer, so
-//! tests count samples and never sleep.
+//! tests count samples and never sleep; with [`MicrophoneOptions::paced`] and
+//! [`PlaybackOptions::paced`] they keep real time instead, like a sound card.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -112,7 +113,7 @@ fn find_device(name: Option<&str>, dir: Direction) -> Result<(cpal::Device, Stri
         // own flag is not reliable for the `default` device.
         Some(device) => Ok((device, label)),
         None => Err(AudioError::Device(format!(
-            "no {} audio device \"{label}\"; devices: {}",
+            "no {} device \"{label}\"; devices: {}",
             dir.noun(),
             device_list().join(", ")
         ))),
@@ -163,8 +164,12 @@ fn choose_config(
         })
 }
 
+/// A device that was found but would not open or start; the list helps choose another.
 fn device_error(label: &str, what: &str, e: impl std::fmt::Display) -> AudioError {
-    AudioError::Device(format!("audio device \"{label}\": {what}: {e}"))
+    AudioError::Device(format!(
+        "\"{label}\": {what}: {e}; devices: {}",
+        device_list().join(", ")
+    ))
 }
 
 /// Whether a stream error ends the stream (the device is gone) or is a glitch to count.
@@ -190,6 +195,36 @@ fn note_glitch(counter: &AtomicU64, label: &str, e: &cpal::Error) {
     }
 }
 
+/// A software clock for unclocked devices (files, `alsa:null`): holds the device thread
+/// back so that frames pass at the device rate in real time, as on a sound card.
+#[derive(Debug)]
+struct Pacer {
+    rate_hz: u32,
+    start: Option<Instant>,
+    frames: u64,
+}
+
+impl Pacer {
+    fn new(rate_hz: u32) -> Self {
+        Self {
+            rate_hz: rate_hz.max(1),
+            start: None,
+            frames: 0,
+        }
+    }
+
+    /// Waits until `frames` more frames would have passed on a real device.
+    fn pass(&mut self, frames: usize) {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        self.frames += frames as u64;
+        let due = start + Duration::from_secs_f64(self.frames as f64 / f64::from(self.rate_hz));
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // Capture
 
@@ -205,6 +240,10 @@ pub struct MicrophoneOptions {
     /// Make the device wait for the consumer instead of dropping. Only for unclocked
     /// devices (files, `alsa:null`, tests): a live microphone would overrun.
     pub wait_when_full: bool,
+    /// Pace an unclocked device (files, `alsa:null`) to real time in software, so that a
+    /// file plays the part of a live microphone. Never for a sound card, which has its own
+    /// clock.
+    pub paced: bool,
 }
 
 impl Default for MicrophoneOptions {
@@ -213,6 +252,7 @@ impl Default for MicrophoneOptions {
             device_rate_hz: None,
             queue_secs: 2.0,
             wait_when_full: false,
+            paced: false,
         }
     }
 }
@@ -382,14 +422,14 @@ impl Microphone {
         };
         let (config, format) = choose_config(ranges, &rates).ok_or_else(|| {
             AudioError::Device(format!(
-                "audio device \"{label}\" offers no input format we can convert (i16, f32, i32, u16, u8)"
+                "\"{label}\" offers no input format we can convert (i16, f32, i32, u16, u8)"
             ))
         })?;
         if let Some(rate) = options.device_rate_hz
             && rate != config.sample_rate
         {
             return Err(AudioError::Device(format!(
-                "audio device \"{label}\" cannot capture at {rate} Hz"
+                "\"{label}\" cannot capture at {rate} Hz"
             )));
         }
         let capacity = (options.queue_secs.max(0.01) * f64::from(RATE_HZ)) as usize;
@@ -415,14 +455,15 @@ impl Microphone {
             mono: Vec::new(),
             out: Vec::new(),
         };
+        let pacer = options.paced.then(|| Pacer::new(config.sample_rate));
         let stream = match format {
-            SampleFormat::I16 => build_input::<i16>(&device, config, converter, &shared),
-            SampleFormat::F32 => build_input::<f32>(&device, config, converter, &shared),
-            SampleFormat::I32 => build_input::<i32>(&device, config, converter, &shared),
-            SampleFormat::F64 => build_input::<f64>(&device, config, converter, &shared),
-            SampleFormat::U16 => build_input::<u16>(&device, config, converter, &shared),
-            SampleFormat::U8 => build_input::<u8>(&device, config, converter, &shared),
-            _ => build_input::<i8>(&device, config, converter, &shared),
+            SampleFormat::I16 => build_input::<i16>(&device, config, converter, pacer, &shared),
+            SampleFormat::F32 => build_input::<f32>(&device, config, converter, pacer, &shared),
+            SampleFormat::I32 => build_input::<i32>(&device, config, converter, pacer, &shared),
+            SampleFormat::F64 => build_input::<f64>(&device, config, converter, pacer, &shared),
+            SampleFormat::U16 => build_input::<u16>(&device, config, converter, pacer, &shared),
+            SampleFormat::U8 => build_input::<u8>(&device, config, converter, pacer, &shared),
+            _ => build_input::<i8>(&device, config, converter, pacer, &shared),
         }
         .map_err(|e| device_error(&label, "cannot open for capture", e))?;
         stream
@@ -510,17 +551,22 @@ fn build_input<T>(
     device: &cpal::Device,
     config: StreamConfig,
     mut converter: Converter,
+    mut pacer: Option<Pacer>,
     shared: &Arc<Capture>,
 ) -> Result<cpal::Stream, cpal::Error>
 where
     T: SizedSample + Send + 'static,
     f32: cpal::FromSample<T>,
 {
+    let channels = usize::from(config.channels.max(1));
     let data_shared = Arc::clone(shared);
     let err_shared = Arc::clone(shared);
     device.build_input_stream::<T, _, _>(
         config,
         move |data: &[T], _: &cpal::InputCallbackInfo| {
+            if let Some(p) = &mut pacer {
+                p.pass(data.len() / channels);
+            }
             data_shared.push(converter.convert(data));
         },
         move |e| err_shared.on_error(e),
@@ -546,12 +592,16 @@ struct OutputState {
     pos: usize,
     /// When its first frame was handed to the device.
     started_at: Option<Instant>,
+    /// When the device expected that frame to sound.
+    sounds_at: Option<Instant>,
     /// The device was lost (the message), sticky.
     failed: Option<String>,
 }
 
 impl Output {
-    fn fill<T>(&self, data: &mut [T], channels: usize)
+    /// Fills one device period; `delay` is how long the device says the period's first
+    /// frame takes to sound.
+    fn fill<T>(&self, data: &mut [T], channels: usize, delay: Option<Duration>)
     where
         T: cpal::Sample + cpal::FromSample<f32>,
     {
@@ -560,7 +610,9 @@ impl Output {
         let frames = (data.len() / channels).min(remaining);
         if frames > 0 {
             if st.pos == 0 {
-                st.started_at = Some(Instant::now());
+                let now = Instant::now();
+                st.started_at = Some(now);
+                st.sounds_at = delay.and_then(|d| now.checked_add(d));
             }
             let start = st.pos;
             let src = Arc::clone(&st.samples);
@@ -614,26 +666,36 @@ impl std::fmt::Debug for Playback {
     }
 }
 
+/// How a [`Playback`] is opened; [`PlaybackOptions::default`] suits a loudspeaker.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct PlaybackOptions {
+    /// Run the device at this rate (it must support it) instead of choosing one.
+    /// `None`: 48 kHz if the device has it, else 44.1, 16, 22.05 kHz…
+    pub device_rate_hz: Option<u32>,
+    /// Pace an unclocked device (files, `alsa:null`) to real time in software, so that a
+    /// file device's WAV grows at the device rate, not as fast as the disk allows. Never
+    /// for a sound card, which has its own clock.
+    pub paced: bool,
+}
+
 impl Playback {
-    /// Opens the output device `device` (`None`: the default), at 48 kHz if it has it
-    /// (else 44.1, 16, 22.05 kHz…), with the fewest channels it offers.
+    /// Opens the output device `device` (`None`: the default) with the default options:
+    /// 48 kHz if it has it (else 44.1, 16, 22.05 kHz…), the fewest channels it offers.
     ///
     /// # Errors
     /// [`AudioError::Device`] if no device has that name (the message lists those there
     /// are), if it has no output, or if it refuses every configuration we can convert.
     pub fn open(device: Option<&str>) -> Result<Self, AudioError> {
-        Self::open_inner(device, None)
+        Self::open_with(device, &PlaybackOptions::default())
     }
 
-    /// Opens the output device `device` at `rate_hz`.
+    /// Opens the output device `device` with `options`.
     ///
     /// # Errors
-    /// As [`Playback::open`]; also if the device does not support `rate_hz`.
-    pub fn open_at_rate(device: Option<&str>, rate_hz: u32) -> Result<Self, AudioError> {
-        Self::open_inner(device, Some(rate_hz))
-    }
-
-    fn open_inner(device: Option<&str>, rate_hz: Option<u32>) -> Result<Self, AudioError> {
+    /// As [`Playback::open`]; also if the device does not support
+    /// [`PlaybackOptions::device_rate_hz`].
+    pub fn open_with(device: Option<&str>, options: &PlaybackOptions) -> Result<Self, AudioError> {
+        let rate_hz = options.device_rate_hz;
         let (device, label) = find_device(device, Direction::Output)?;
         let ranges = device
             .supported_output_configs()
@@ -644,14 +706,14 @@ impl Playback {
         };
         let (config, format) = choose_config(ranges, &rates).ok_or_else(|| {
             AudioError::Device(format!(
-                "audio device \"{label}\" offers no output format we can convert (i16, f32, i32, u16, u8)"
+                "\"{label}\" offers no output format we can convert (i16, f32, i32, u16, u8)"
             ))
         })?;
         if let Some(rate) = rate_hz
             && rate != config.sample_rate
         {
             return Err(AudioError::Device(format!(
-                "audio device \"{label}\" cannot play at {rate} Hz"
+                "\"{label}\" cannot play at {rate} Hz"
             )));
         }
         let shared = Arc::new(Output {
@@ -659,14 +721,15 @@ impl Playback {
             glitches: AtomicU64::new(0),
             label: label.clone(),
         });
+        let pacer = options.paced.then(|| Pacer::new(config.sample_rate));
         let stream = match format {
-            SampleFormat::I16 => build_output::<i16>(&device, config, &shared),
-            SampleFormat::F32 => build_output::<f32>(&device, config, &shared),
-            SampleFormat::I32 => build_output::<i32>(&device, config, &shared),
-            SampleFormat::F64 => build_output::<f64>(&device, config, &shared),
-            SampleFormat::U16 => build_output::<u16>(&device, config, &shared),
-            SampleFormat::U8 => build_output::<u8>(&device, config, &shared),
-            _ => build_output::<i8>(&device, config, &shared),
+            SampleFormat::I16 => build_output::<i16>(&device, config, pacer, &shared),
+            SampleFormat::F32 => build_output::<f32>(&device, config, pacer, &shared),
+            SampleFormat::I32 => build_output::<i32>(&device, config, pacer, &shared),
+            SampleFormat::F64 => build_output::<f64>(&device, config, pacer, &shared),
+            SampleFormat::U16 => build_output::<u16>(&device, config, pacer, &shared),
+            SampleFormat::U8 => build_output::<u8>(&device, config, pacer, &shared),
+            _ => build_output::<i8>(&device, config, pacer, &shared),
         }
         .map_err(|e| device_error(&label, "cannot open for playback", e))?;
         stream
@@ -713,6 +776,7 @@ impl Playback {
         st.samples = Arc::new(samples);
         st.pos = 0;
         st.started_at = None;
+        st.sounds_at = None;
         Ok(())
     }
 
@@ -734,6 +798,13 @@ impl Playback {
     /// device; `None` before that (or after [`Playback::stop`] cut it off before it began).
     pub fn started_at(&self) -> Option<Instant> {
         lock(&self.shared.state).started_at
+    }
+
+    /// When the first frame of that buffer is (or was) heard: [`Playback::started_at`] plus
+    /// the delay the device reported for it (its buffered frames); `None` if the device
+    /// reports no delay. For measuring the latency from a decision to sound.
+    pub fn sounds_at(&self) -> Option<Instant> {
+        lock(&self.shared.state).sounds_at
     }
 
     /// Frames of the current buffer handed to the device so far (at the device rate).
@@ -766,6 +837,7 @@ impl Drop for Playback {
 fn build_output<T>(
     device: &cpal::Device,
     config: StreamConfig,
+    mut pacer: Option<Pacer>,
     shared: &Arc<Output>,
 ) -> Result<cpal::Stream, cpal::Error>
 where
@@ -776,7 +848,17 @@ where
     let err_shared = Arc::clone(shared);
     device.build_output_stream::<T, _, _>(
         config,
-        move |data: &mut [T], _: &cpal::OutputCallbackInfo| data_shared.fill(data, channels),
+        move |data: &mut [T], info: &cpal::OutputCallbackInfo| {
+            if let Some(p) = &mut pacer {
+                p.pass(data.len() / channels);
+            }
+            let ts = info.timestamp();
+            data_shared.fill(
+                data,
+                channels,
+                ts.playback.checked_duration_since(ts.callback),
+            );
+        },
         move |e| err_shared.on_error(e),
         Some(Duration::from_secs(2)),
     )
@@ -984,10 +1066,12 @@ mod tests {
         };
         out.play(&Pcm::new(vec![100; 10], RATE_HZ)).expect("plays");
         let mut data = [0i16; 8];
-        shared.fill(&mut data, 2);
+        shared.fill(&mut data, 2, Some(Duration::from_millis(20)));
         assert_eq!(data, [100; 8]);
         assert_eq!(out.frames_played(), 4);
-        assert!(out.is_playing() && out.started_at().is_some());
+        assert!(out.is_playing());
+        let (started, sounds) = (out.started_at().expect("started"), out.sounds_at());
+        assert_eq!(sounds, Some(started + Duration::from_millis(20)));
         shared.on_error(cpal::Error::new(cpal::ErrorKind::DeviceNotAvailable));
         assert!(!out.is_playing());
         let err = out.play(&Pcm::new(vec![1], RATE_HZ)).expect_err("lost");
