@@ -492,7 +492,8 @@ impl Microphone {
     /// [`AudioError::Device`] once the device is lost (unplugged), after the audio captured
     /// before has been delivered; every later call returns it too. Reopen to retry.
     pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<Vec<i16>>, AudioError> {
-        let deadline = Instant::now() + timeout;
+        // A timeout too long for an `Instant` (`Duration::MAX`) waits a year at a time.
+        let deadline = Instant::now().checked_add(timeout);
         let mut st = lock(&self.shared.state);
         loop {
             if let Some(chunk) = st.chunks.pop_front() {
@@ -505,13 +506,15 @@ impl Microphone {
                 return Err(AudioError::Device(msg.clone()));
             }
             let now = Instant::now();
-            if now >= deadline {
-                return Ok(None);
-            }
+            let left = match deadline {
+                Some(d) if now >= d => return Ok(None),
+                Some(d) => d - now,
+                None => Duration::from_secs(365 * 24 * 3600),
+            };
             st = self
                 .shared
                 .ready
-                .wait_timeout(st, deadline - now)
+                .wait_timeout(st, left)
                 .unwrap_or_else(std::sync::PoisonError::into_inner)
                 .0;
         }
