@@ -52,10 +52,17 @@ struct Daemon {
 #[allow(clippy::unwrap_used, clippy::expect_used)] // test helpers
 impl Daemon {
     fn start() -> Daemon {
+        Self::start_with(|conf| conf)
+    }
+
+    /// Starts a daemon whose `speechd.conf` is `edit`ed first.
+    fn start_with(edit: impl FnOnce(String) -> String) -> Daemon {
         let dir = tempfile::tempdir().unwrap();
         let root = dir.path();
         let conf = root.join("conf");
         copy_dir(&packaging(), &conf);
+        let speechd = conf.join("speechd.conf");
+        std::fs::write(&speechd, edit(std::fs::read_to_string(&speechd).unwrap())).unwrap();
         let asoundrc = std::fs::read_to_string(packaging().join("asoundrc")).unwrap();
         let capture = root.join("capture.raw");
         std::fs::write(
@@ -266,6 +273,20 @@ fn child() {
             println!("RESULT AFTER_STOP_SAID {done}");
             println!("RESULT FINISHED_ALL {}", s.utterances_finished());
         }
+        "mute" => {
+            let mut s = TtsSpeaker::new(&tts).unwrap();
+            s.speak("Stop.").unwrap();
+            let start = Instant::now();
+            let silent = wait_silent(&mut s);
+            println!(
+                "RESULT GAVE_UP {silent} after {} ms",
+                start.elapsed().as_millis()
+            );
+            match s.speak("Turn slowly left.") {
+                Err(SpeakError::Init(msg)) => println!("RESULT THEN_INIT_ERR {msg}"),
+                other => println!("RESULT THEN {other:?}"),
+            }
+        }
         other => panic!("unknown child mode {other}"),
     }
 }
@@ -298,6 +319,11 @@ fn speaks_through_a_private_headless_daemon() {
     assert!(all > finished, "{out}");
 
     let audio = wav::read_raw_s16le(&daemon.capture(), 22_050).unwrap();
+    println!(
+        "captured {:.2} s of audio, rms {:.3}",
+        audio.duration_s(),
+        audio.rms()
+    );
     assert!(
         audio.duration_s() > 1.0,
         "captured only {} s; log:\n{}",
@@ -308,6 +334,28 @@ fn speaks_through_a_private_headless_daemon() {
         audio.rms() > 0.01,
         "captured audio is silent: rms {}",
         audio.rms()
+    );
+}
+
+/// The daemon that libspeechd autospawns on a headless machine: audio through a sound
+/// server that is not there. It takes prompts and never finishes them.
+#[test]
+fn a_daemon_without_audio_is_detected_on_the_first_prompt() {
+    let daemon = Daemon::start_with(|conf| {
+        conf.replace("AudioOutputMethod \"alsa\"", "AudioOutputMethod \"pulse\"")
+    });
+    let out = run_child("mute", Some(&daemon.address()));
+    println!("{out}");
+    let gave_up = results(&out, "GAVE_UP");
+    assert!(
+        gave_up.len() == 1 && gave_up[0].starts_with("true"),
+        "{out}"
+    );
+    let err = results(&out, "THEN_INIT_ERR");
+    assert!(
+        err.len() == 1 && err[0].contains("never finished"),
+        "{out}\n{}",
+        daemon.log()
     );
 }
 
