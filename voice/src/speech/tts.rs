@@ -63,6 +63,17 @@ pub fn speechd_pitch(pitch: u8) -> f32 {
     (f32::from(pitch.min(100)) * 2.0 - 100.0).clamp(-100.0, 100.0)
 }
 
+/// Maps `v` in −100…0…100 onto the crate's `(min, normal, max)` (which for
+/// speech-dispatcher is the same range).
+fn onto(v: f32, (min, normal, max): (f32, f32, f32)) -> f32 {
+    let f = (v / 100.0).clamp(-1.0, 1.0);
+    if f < 0.0 {
+        normal + f * (normal - min)
+    } else {
+        normal + f * (max - normal)
+    }
+}
+
 enum Request {
     Speak(String, Sender<Result<UtteranceId, String>>),
     Stop(Sender<Result<(), String>>),
@@ -230,10 +241,17 @@ fn connect(cfg: &SpeakerConfig, state: &Arc<Mutex<State>>) -> Result<Tts, String
     let s = state.clone();
     tts.on_utterance_stop(Some(Box::new(move |id| finished(&s, id))))
         .map_err(|e| e.to_string())?;
-    tts.set_rate(speechd_rate(cfg.clamped_rate_wpm()))
-        .map_err(|e| e.to_string())?;
+    let rate = onto(
+        speechd_rate(cfg.clamped_rate_wpm()),
+        (tts.min_rate(), tts.normal_rate(), tts.max_rate()),
+    );
+    tts.set_rate(rate).map_err(|e| e.to_string())?;
     if let Some(p) = cfg.clamped_pitch() {
-        tts.set_pitch(speechd_pitch(p)).map_err(|e| e.to_string())?;
+        let pitch = onto(
+            speechd_pitch(p),
+            (tts.min_pitch(), tts.normal_pitch(), tts.max_pitch()),
+        );
+        tts.set_pitch(pitch).map_err(|e| e.to_string())?;
     }
     let voices = tts.voices().map_err(|e| e.to_string())?;
     if voices.is_empty() {
@@ -363,5 +381,8 @@ mod tests {
         assert!(speechd_rate(160) < 0.0 && speechd_rate(160) > -20.0);
         assert_eq!(speechd_pitch(50), 0.0);
         assert_eq!(speechd_pitch(100), 100.0);
+        assert!((onto(-100.0, (0.1, 1.0, 10.0)) - 0.1).abs() < 1e-6);
+        assert_eq!(onto(50.0, (0.1, 1.0, 10.0)), 5.5);
+        assert_eq!(onto(20.0, (-100.0, 0.0, 100.0)), 20.0);
     }
 }
