@@ -1,0 +1,52 @@
+//! Links the native speech libraries of the optional recognizers.
+//!
+//! - `pocketsphinx`: Debian's libpocketsphinx 0.8 and libsphinxbase, found with
+//!   `pkg-config pocketsphinx` (falls back to the plain library names).
+//! - `vosk`: libvosk.so is not packaged; `scripts/fetch-vosk.sh DIR` unpacks it from the
+//!   PyPI wheel and `VOSK_LIB_DIR=DIR` tells this script where it is. The directory goes
+//!   on the link search path and, as an rpath, into this package's binaries (tests,
+//!   benches). `rustc-link-arg` does not reach dependent packages, so `app/build.rs` and
+//!   `tests/build.rs` add the rpath for their own binaries.
+
+use std::env;
+use std::process::Command;
+
+fn main() {
+    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-env-changed=VOSK_LIB_DIR");
+    if env::var_os("CARGO_FEATURE_POCKETSPHINX").is_some() {
+        link_pocketsphinx();
+    }
+    if env::var_os("CARGO_FEATURE_VOSK").is_some() {
+        match env::var("VOSK_LIB_DIR") {
+            Ok(dir) if !dir.is_empty() => {
+                println!("cargo:rustc-link-search=native={dir}");
+                println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
+            }
+            _ => {
+                eprintln!(
+                    "error: the `vosk` feature needs libvosk.so: run `scripts/fetch-vosk.sh DIR` \
+                     and set VOSK_LIB_DIR=DIR"
+                );
+                std::process::exit(1);
+            }
+        }
+    }
+}
+
+fn link_pocketsphinx() {
+    let out = Command::new("pkg-config")
+        .args(["--libs", "pocketsphinx"])
+        .output();
+    let flags = match out {
+        Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).into_owned(),
+        _ => "-lpocketsphinx -lsphinxbase".to_owned(),
+    };
+    for flag in flags.split_whitespace() {
+        if let Some(lib) = flag.strip_prefix("-l") {
+            println!("cargo:rustc-link-lib={lib}");
+        } else if let Some(dir) = flag.strip_prefix("-L") {
+            println!("cargo:rustc-link-search=native={dir}");
+        }
+    }
+}
