@@ -231,6 +231,289 @@ fn group(words: &[&str], i: usize, continuing: bool) -> Option<(String, usize)> 
     cardinal(words, i).map(|(v, next)| (v.to_string(), next))
 }
 
+/// The words of a digit (0–9); "oh" for zero when `oh` is true.
+fn digit_word(d: u8, oh: bool) -> &'static str {
+    match d {
+        0 if oh => "oh",
+        0 => "zero",
+        1 => "one",
+        2 => "two",
+        3 => "three",
+        4 => "four",
+        5 => "five",
+        6 => "six",
+        7 => "seven",
+        8 => "eight",
+        _ => "nine",
+    }
+}
+
+const TEENS: [&str; 10] = [
+    "ten",
+    "eleven",
+    "twelve",
+    "thirteen",
+    "fourteen",
+    "fifteen",
+    "sixteen",
+    "seventeen",
+    "eighteen",
+    "nineteen",
+];
+const TENS: [&str; 10] = [
+    "", "", "twenty", "thirty", "forty", "fifty", "sixty", "seventy", "eighty", "ninety",
+];
+
+fn push_below_hundred(n: u64, out: &mut Vec<&'static str>) {
+    match n {
+        0..=9 => out.push(digit_word(n as u8, false)),
+        10..=19 => out.push(TEENS[(n - 10) as usize]),
+        _ => {
+            out.push(TENS[(n / 10) as usize]);
+            if n % 10 > 0 {
+                out.push(digit_word((n % 10) as u8, false));
+            }
+        }
+    }
+}
+
+fn push_below_thousand(n: u64, and: bool, out: &mut Vec<&'static str>) {
+    if n >= 100 {
+        out.push(digit_word((n / 100) as u8, false));
+        out.push("hundred");
+        if n % 100 > 0 {
+            if and {
+                out.push("and");
+            }
+            push_below_hundred(n % 100, out);
+        }
+    } else {
+        push_below_hundred(n, out);
+    }
+}
+
+/// A number as a cardinal in words, without "and" when `and` is false: 25 → "twenty
+/// five", 104 → "one hundred four" (or "one hundred and four"), 1205 → "one thousand
+/// two hundred five". Numbers of a million or more are read digit by digit.
+///
+/// ```
+/// use waymark_voice::numbers::cardinal_words;
+/// assert_eq!(cardinal_words(104, true), "one hundred and four");
+/// assert_eq!(cardinal_words(0, false), "zero");
+/// ```
+pub fn cardinal_words(n: u64, and: bool) -> String {
+    if n >= 1_000_000 {
+        return digits_words(&n.to_string(), false);
+    }
+    let mut out = Vec::new();
+    if n >= 1000 {
+        push_below_thousand(n / 1000, and, &mut out);
+        out.push("thousand");
+        if n % 1000 > 0 {
+            if and && n % 1000 < 100 {
+                out.push("and");
+            }
+            push_below_thousand(n % 1000, and, &mut out);
+        }
+    } else {
+        push_below_thousand(n, and, &mut out);
+    }
+    out.join(" ")
+}
+
+/// A string of digits read digit by digit, zeros as "oh" (after the first digit) when
+/// `oh` is true: "104" → "one oh four". Non-digits are skipped.
+pub fn digits_words(digits: &str, oh: bool) -> String {
+    digits
+        .bytes()
+        .filter(u8::is_ascii_digit)
+        .enumerate()
+        .map(|(i, b)| digit_word(b - b'0', oh && i > 0))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Two digits the way they are read in a room number: "04" → "oh four", "10" → "ten",
+/// "25" → "twenty five".
+fn pair_words(pair: &str) -> String {
+    let v: u64 = pair.parse().unwrap_or(0);
+    if pair.starts_with('0') {
+        format!("oh {}", digit_word((v % 10) as u8, false))
+    } else {
+        let mut out = Vec::new();
+        push_below_hundred(v, &mut out);
+        out.join(" ")
+    }
+}
+
+/// A number read the way people say room numbers: 104 → "one oh four", 110 → "one
+/// ten", 125 → "one twenty five", 100 → "one hundred", 1205 → "twelve oh five", 12 →
+/// "twelve". Other lengths are read digit by digit.
+///
+/// ```
+/// use waymark_voice::numbers::room_number_words;
+/// assert_eq!(room_number_words("104"), "one oh four");
+/// assert_eq!(room_number_words("110"), "one ten");
+/// ```
+pub fn room_number_words(digits: &str) -> String {
+    let all_digits = is_digits(digits);
+    match digits.len() {
+        _ if !all_digits || digits.starts_with('0') => digits_words(digits, true),
+        1 | 2 => cardinal_words(digits.parse().unwrap_or(0), false),
+        3 if digits.ends_with("00") => cardinal_words(digits.parse().unwrap_or(0), false),
+        3 => format!(
+            "{} {}",
+            digits_words(&digits[..1], false),
+            pair_words(&digits[1..])
+        ),
+        4 if digits.ends_with("00") => format!("{} hundred", pair_words(&digits[..2])),
+        4 => format!("{} {}", pair_words(&digits[..2]), pair_words(&digits[2..])),
+        _ => digits_words(digits, true),
+    }
+}
+
+/// Every common way of saying a room number, each of which [`normalize`] turns back
+/// into `digits`: "104" → "one oh four", "one zero four", "one hundred four", "one
+/// hundred and four". Sorted, without duplicates; empty when `digits` is not a number.
+///
+/// ```
+/// use waymark_voice::numbers::room_number_spellings;
+/// assert_eq!(
+///     room_number_spellings("104"),
+///     ["one hundred and four", "one hundred four", "one oh four", "one zero four"]
+/// );
+/// ```
+pub fn room_number_spellings(digits: &str) -> Vec<String> {
+    if !is_digits(digits) {
+        return Vec::new();
+    }
+    let mut out = vec![
+        room_number_words(digits),
+        digits_words(digits, true),
+        digits_words(digits, false),
+    ];
+    if !digits.starts_with('0') || digits.len() == 1 {
+        if let Ok(n) = digits.parse::<u64>() {
+            out.push(cardinal_words(n, false));
+            out.push(cardinal_words(n, true));
+        }
+    }
+    out.sort();
+    out.dedup();
+    out.retain(|s| normalize(s) == digits);
+    out
+}
+
+/// A number as an ordinal in words: 1 → "first", 3 → "third", 21 → "twenty first",
+/// 40 → "fortieth".
+pub fn ordinal_words(n: u64) -> String {
+    let cardinal = cardinal_words(n, false);
+    let (head, last) = match cardinal.rsplit_once(' ') {
+        Some((h, l)) => (format!("{h} "), l.to_owned()),
+        None => (String::new(), cardinal.clone()),
+    };
+    let last = match last.as_str() {
+        "one" => "first".to_owned(),
+        "two" => "second".to_owned(),
+        "three" => "third".to_owned(),
+        "five" => "fifth".to_owned(),
+        "eight" => "eighth".to_owned(),
+        "nine" => "ninth".to_owned(),
+        "twelve" => "twelfth".to_owned(),
+        l if l.ends_with('y') => format!("{}ieth", &l[..l.len() - 1]),
+        l => format!("{l}th"),
+    };
+    format!("{head}{last}")
+}
+
+/// Words before a number that make it a room-like label, read as "one oh four".
+const LABEL_WORDS: &[&str] = &[
+    "room", "rooms", "suite", "office", "lab", "gate", "door", "unit", "number", "no",
+];
+
+/// Rewrites display text the way people say it, for a synthesizer or a recognizer
+/// grammar: lowercase, punctuation dropped, numbers in words. A number after a label
+/// word ("Room 104") is read like a room number ("room one oh four"); other integers
+/// are cardinals ("25 metres" → "twenty five metres"); decimals are read with "point"
+/// ("2.5" → "two point five").
+///
+/// ```
+/// use waymark_voice::numbers::speakable;
+/// assert_eq!(speakable("Room 104, please."), "room one oh four please");
+/// assert_eq!(speakable("Turn left in 2.5 metres"), "turn left in two point five metres");
+/// assert_eq!(speakable("25 metres"), "twenty five metres");
+/// ```
+pub fn speakable(text: &str) -> String {
+    let lower = text.to_lowercase();
+    let chars: Vec<char> = lower.chars().collect();
+    let mut tokens: Vec<String> = Vec::new();
+    let mut current = String::new();
+    let flush = |current: &mut String, tokens: &mut Vec<String>| {
+        if !current.is_empty() {
+            tokens.push(std::mem::take(current));
+        }
+    };
+    for (i, &c) in chars.iter().enumerate() {
+        let prev = i.checked_sub(1).map(|p| chars[p]);
+        let next = chars.get(i + 1).copied();
+        let in_number = |x: Option<char>| x.is_some_and(|x| x.is_ascii_digit());
+        if c.is_ascii_digit() {
+            // Digits glued to letters ("3rd", "b12") start a new token.
+            if !current.is_empty() && !current.chars().all(|x| x.is_ascii_digit() || x == '.') {
+                flush(&mut current, &mut tokens);
+            }
+            current.push(c);
+        } else if (c == '.' || c == ',') && in_number(prev) && in_number(next) {
+            // "2.5" is a decimal; "1,200" a thousands separator.
+            if c == '.' {
+                current.push('.');
+            }
+        } else if c.is_alphabetic()
+            || ((c == '\'' || c == '’')
+                && prev.is_some_and(char::is_alphabetic)
+                && next.is_some_and(char::is_alphabetic))
+        {
+            if current.chars().next().is_some_and(|x| x.is_ascii_digit()) {
+                flush(&mut current, &mut tokens);
+            }
+            current.push(if c == '’' { '\'' } else { c });
+        } else {
+            flush(&mut current, &mut tokens);
+        }
+    }
+    flush(&mut current, &mut tokens);
+    let mut out: Vec<String> = Vec::new();
+    let is_number = |t: &str| t.starts_with(|c: char| c.is_ascii_digit());
+    for (i, token) in tokens.iter().enumerate() {
+        if !is_number(token) {
+            let suffix = matches!(token.as_str(), "st" | "nd" | "rd" | "th");
+            if !(suffix && i > 0 && is_digits(&tokens[i - 1])) {
+                out.push(token.clone());
+            }
+            continue;
+        }
+        let ordinal = tokens
+            .get(i + 1)
+            .is_some_and(|t| matches!(t.as_str(), "st" | "nd" | "rd" | "th"));
+        if ordinal && let Ok(n) = token.parse::<u64>() {
+            out.push(ordinal_words(n));
+            continue;
+        }
+        let label = i > 0 && LABEL_WORDS.contains(&tokens[i - 1].as_str());
+        if let Some((whole, frac)) = token.split_once('.') {
+            let whole = whole
+                .parse::<u64>()
+                .map_or_else(|_| digits_words(whole, false), |n| cardinal_words(n, false));
+            out.push(format!("{whole} point {}", digits_words(frac, false)));
+        } else if label || token.len() > 6 || (token.len() > 1 && token.starts_with('0')) {
+            out.push(room_number_words(token));
+        } else {
+            out.push(cardinal_words(token.parse().unwrap_or(0), false));
+        }
+    }
+    out.join(" ")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -276,5 +559,55 @@ mod tests {
         // "and" is consumed only when a number follows it.
         assert_eq!(normalize("one hundred and a half"), "100 and a half");
         assert_eq!(normalize(""), "");
+    }
+
+    #[test]
+    fn numbers_in_words_round_trip() {
+        for n in [
+            0u64, 7, 10, 19, 20, 25, 99, 100, 104, 110, 999, 1000, 1005, 1205, 99_999,
+        ] {
+            for and in [false, true] {
+                let w = cardinal_words(n, and);
+                assert_eq!(normalize(&w), n.to_string(), "{w}");
+            }
+        }
+        assert_eq!(cardinal_words(1205, false), "one thousand two hundred five");
+        assert_eq!(cardinal_words(1005, true), "one thousand and five");
+        for room in [
+            "101", "104", "110", "125", "100", "200", "1205", "1200", "12", "7",
+        ] {
+            let spellings = room_number_spellings(room);
+            assert!(spellings.contains(&room_number_words(room)), "{room}");
+            for s in spellings {
+                assert_eq!(normalize(&s), room, "{s}");
+            }
+        }
+        assert_eq!(room_number_spellings("110").len(), 5);
+        assert!(room_number_spellings("1a").is_empty());
+        assert_eq!(room_number_words("1205"), "twelve oh five");
+        assert_eq!(room_number_words("100"), "one hundred");
+    }
+
+    #[test]
+    fn speakable_text() {
+        assert_eq!(speakable("Room 104"), "room one oh four");
+        assert_eq!(speakable("Room 110."), "room one ten");
+        assert_eq!(speakable("25 metres"), "twenty five metres");
+        assert_eq!(
+            speakable("Walk 2.5 m, then turn left!"),
+            "walk two point five m then turn left"
+        );
+        assert_eq!(
+            speakable("Did you mean Room 101? Say yes or no."),
+            "did you mean room one oh one say yes or no"
+        );
+        assert_eq!(speakable("1,200 steps"), "one thousand two hundred steps");
+        assert_eq!(speakable("the men’s room"), "the men's room");
+        assert_eq!(speakable("3rd floor"), "third floor");
+        assert_eq!(speakable("the 21st"), "the twenty first");
+        assert_eq!(ordinal_words(40), "fortieth");
+        assert_eq!(ordinal_words(12), "twelfth");
+        assert_eq!(speakable(""), "");
+        assert_eq!(normalize(&speakable("Room 104")), "room 104");
     }
 }

@@ -1,0 +1,447 @@
+//! The PocketSphinx recognizer: Debian's libpocketsphinx 0.8 through a small FFI.
+//!
+//! A grammar search always finds *some* sentence, even for speech outside the grammar
+//! ("turn left slowly" comes out as "no"), and `ps_get_prob` is 0 in grammar mode.
+//! Rejection is therefore a second pass: a second decoder runs a free phone loop
+//! (`-allphone`, the model's phone language model) on the same audio, fed alongside the
+//! grammar decoder so that `end()` stays fast. The acoustic log-likelihood ratio of the
+//! grammar path against the phone loop per 10 ms frame is near 0 (or above) when the
+//! grammar explains the audio as well as free phones do, and falls when the grammar
+//! had to force it. Below [`RecognizerConfig::reject_below_per_frame`] the utterance is
+//! rejected (confidence 0, the transcript kept as the best guess); above, the ratio
+//! maps linearly onto a confidence (threshold → 0, ratio 0 or more → 1). An empty
+//! transcript (no grammar path reached the end) is rejected too.
+//!
+//! Measured on the fixtures the ratio separates only partly (see the tests' table),
+//! so the dialog's yes/no confirmation stays necessary. A garbage alternative inside
+//! the JSGF (a loop of common words) was tried and won even on clean in-grammar speech
+//! whatever its weight; it is not used.
+//!
+//! The library is not thread-safe per decoder; [`PocketSphinx`] owns its decoders
+//! exclusively (it is `Send`, not `Sync`), and every call goes through `&mut self`.
+#![allow(unsafe_code)]
+
+use std::ffi::{CStr, CString, c_char, c_int, c_void};
+use std::path::Path;
+use std::ptr;
+
+use crate::asr::{AsrError, Grammar, Heard, Recognizer, RecognizerConfig};
+
+/// Opaque `ps_decoder_t`.
+#[repr(C)]
+struct PsDecoder {
+    _private: [u8; 0],
+}
+/// Opaque `cmd_ln_t`.
+#[repr(C)]
+struct CmdLn {
+    _private: [u8; 0],
+}
+/// Opaque `arg_t`.
+#[repr(C)]
+struct Arg {
+    _private: [u8; 0],
+}
+/// Opaque `ps_seg_t`.
+#[repr(C)]
+struct PsSeg {
+    _private: [u8; 0],
+}
+
+// Declarations from /usr/include/pocketsphinx/pocketsphinx.h, ps_search.h and
+// sphinxbase/cmd_ln.h, ckd_alloc.h of Debian's 0.8+5prealpha (int32 is int).
+unsafe extern "C" {
+    fn ps_args() -> *const Arg;
+    fn cmd_ln_parse_r(
+        inout: *mut CmdLn,
+        defn: *const Arg,
+        argc: i32,
+        argv: *mut *mut c_char,
+        strict: i32,
+    ) -> *mut CmdLn;
+    fn cmd_ln_free_r(cmdln: *mut CmdLn) -> c_int;
+    fn ps_init(config: *mut CmdLn) -> *mut PsDecoder;
+    fn ps_free(ps: *mut PsDecoder) -> c_int;
+    fn ps_lookup_word(ps: *mut PsDecoder, word: *const c_char) -> *mut c_char;
+    fn ckd_free(ptr: *mut c_void);
+    fn ps_set_jsgf_string(ps: *mut PsDecoder, name: *const c_char, jsgf: *const c_char) -> c_int;
+    fn ps_set_search(ps: *mut PsDecoder, name: *const c_char) -> c_int;
+    fn ps_start_utt(ps: *mut PsDecoder) -> c_int;
+    fn ps_process_raw(
+        ps: *mut PsDecoder,
+        data: *const i16,
+        n_samples: usize,
+        no_search: c_int,
+        full_utt: c_int,
+    ) -> c_int;
+    fn ps_end_utt(ps: *mut PsDecoder) -> c_int;
+    fn ps_get_hyp(ps: *mut PsDecoder, out_best_score: *mut i32) -> *const c_char;
+    fn ps_get_n_frames(ps: *mut PsDecoder) -> c_int;
+    fn ps_seg_iter(ps: *mut PsDecoder) -> *mut PsSeg;
+    fn ps_seg_next(seg: *mut PsSeg) -> *mut PsSeg;
+    fn ps_seg_prob(
+        seg: *mut PsSeg,
+        out_ascr: *mut i32,
+        out_lscr: *mut i32,
+        out_lback: *mut i32,
+    ) -> i32;
+}
+
+/// One decoder and the configuration it was made from.
+struct Decoder {
+    ps: *mut PsDecoder,
+    config: *mut CmdLn,
+    /// The argument strings `config` points into; they must outlive it.
+    _args: Vec<CString>,
+}
+
+// SAFETY: a `Decoder` exclusively owns its `ps_decoder_t` and `cmd_ln_t` (no clone, no
+// shared pointer escapes), and libpocketsphinx keeps no thread-affine state in them, so
+// moving the owner to another thread is sound. It is not `Sync`: every use goes through
+// `&mut self`, so the decoder is never used from two threads at once.
+unsafe impl Send for Decoder {}
+
+fn cstring(s: &str) -> Result<CString, AsrError> {
+    CString::new(s).map_err(|_| AsrError::Decode(format!("NUL byte in {s:?}")))
+}
+
+fn path_str(p: &Path) -> Result<&str, AsrError> {
+    p.to_str()
+        .ok_or_else(|| AsrError::Model(format!("model path is not UTF-8: {}", p.display())))
+}
+
+impl Decoder {
+    /// A decoder configured with `args` (`-name value` pairs).
+    fn new(args: &[(&str, &str)]) -> Result<Decoder, AsrError> {
+        let mut owned = vec![cstring("waymark")?];
+        for (k, v) in args {
+            owned.push(cstring(k)?);
+            owned.push(cstring(v)?);
+        }
+        let mut argv: Vec<*mut c_char> = owned.iter().map(|c| c.as_ptr().cast_mut()).collect();
+        let argc = i32::try_from(argv.len())
+            .map_err(|_| AsrError::Decode("too many decoder arguments".into()))?;
+        // SAFETY: `ps_args()` returns the library's static argument table; `argv` holds
+        // `argc` valid NUL-terminated strings that stay alive in `owned`, which the
+        // returned `Decoder` keeps for as long as `config` exists. The library does not
+        // write through argv.
+        let config =
+            unsafe { cmd_ln_parse_r(ptr::null_mut(), ps_args(), argc, argv.as_mut_ptr(), 1) };
+        if config.is_null() {
+            return Err(AsrError::Model(format!(
+                "PocketSphinx rejected its configuration: {args:?}"
+            )));
+        }
+        // SAFETY: `config` is a valid configuration just created; `ps_init` takes its
+        // own reference to it (we free ours in `Drop`).
+        let ps = unsafe { ps_init(config) };
+        if ps.is_null() {
+            // SAFETY: `config` is valid and ours; nothing else refers to it.
+            unsafe { cmd_ln_free_r(config) };
+            return Err(AsrError::Model(format!(
+                "PocketSphinx could not load its model: {args:?}"
+            )));
+        }
+        Ok(Decoder {
+            ps,
+            config,
+            _args: owned,
+        })
+    }
+
+    /// True when `word` is in the pronunciation dictionary.
+    fn knows(&mut self, word: &str) -> bool {
+        let Ok(w) = CString::new(word) else {
+            return false;
+        };
+        // SAFETY: `self.ps` is a live decoder and `w` a valid C string for the call.
+        let phones = unsafe { ps_lookup_word(self.ps, w.as_ptr()) };
+        if phones.is_null() {
+            return false;
+        }
+        // SAFETY: the header says the returned string is allocated for the caller, with
+        // sphinxbase's allocator; `ckd_free` is its free, called once.
+        unsafe { ckd_free(phones.cast()) };
+        true
+    }
+
+    fn set_jsgf(&mut self, name: &str, jsgf: &str) -> Result<(), AsrError> {
+        let (n, j) = (cstring(name)?, cstring(jsgf)?);
+        // SAFETY: live decoder; both strings are valid for the call and copied by it.
+        let rc = unsafe { ps_set_jsgf_string(self.ps, n.as_ptr(), j.as_ptr()) };
+        if rc < 0 {
+            return Err(AsrError::Grammar(
+                "PocketSphinx could not compile the JSGF grammar".into(),
+            ));
+        }
+        // SAFETY: as above; the search of that name now exists.
+        let rc = unsafe { ps_set_search(self.ps, n.as_ptr()) };
+        if rc < 0 {
+            return Err(AsrError::Grammar(
+                "PocketSphinx could not activate the grammar".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    fn start(&mut self) -> Result<(), AsrError> {
+        // SAFETY: live decoder, exclusively borrowed.
+        if unsafe { ps_start_utt(self.ps) } < 0 {
+            return Err(AsrError::Decode("ps_start_utt failed".into()));
+        }
+        Ok(())
+    }
+
+    fn process(&mut self, pcm: &[i16]) -> Result<(), AsrError> {
+        if pcm.is_empty() {
+            return Ok(());
+        }
+        // SAFETY: live decoder in an utterance; `pcm` is valid for `pcm.len()` samples
+        // and only read during the call.
+        if unsafe { ps_process_raw(self.ps, pcm.as_ptr(), pcm.len(), 0, 0) } < 0 {
+            return Err(AsrError::Decode("ps_process_raw failed".into()));
+        }
+        Ok(())
+    }
+
+    /// Ends the utterance: the hypothesis (without fillers), the summed acoustic score
+    /// of its path and the number of frames.
+    fn finish(&mut self) -> Result<Decoded, AsrError> {
+        // SAFETY: live decoder, exclusively borrowed.
+        if unsafe { ps_end_utt(self.ps) } < 0 {
+            return Err(AsrError::Decode("ps_end_utt failed".into()));
+        }
+        let mut score = 0i32;
+        // SAFETY: live decoder; `score` is a valid out pointer. The returned string is
+        // owned by the decoder and valid until the next decoder call, so it is copied
+        // at once.
+        let hyp = unsafe {
+            let p = ps_get_hyp(self.ps, &mut score);
+            if p.is_null() {
+                String::new()
+            } else {
+                CStr::from_ptr(p).to_string_lossy().into_owned()
+            }
+        };
+        // SAFETY: live decoder.
+        let frames = unsafe { ps_get_n_frames(self.ps) }.max(0);
+        let mut ascr_sum = 0i64;
+        // SAFETY: the iterator comes from the live decoder and is advanced to its end,
+        // where `ps_seg_next` frees it and returns NULL; the out pointers are valid.
+        unsafe {
+            let mut seg = ps_seg_iter(self.ps);
+            while !seg.is_null() {
+                let (mut ascr, mut lscr, mut lback) = (0i32, 0i32, 0i32);
+                ps_seg_prob(seg, &mut ascr, &mut lscr, &mut lback);
+                ascr_sum += i64::from(ascr);
+                seg = ps_seg_next(seg);
+            }
+        }
+        Ok(Decoded {
+            text: hyp.split_whitespace().collect::<Vec<_>>().join(" "),
+            score: i64::from(score),
+            ascr: ascr_sum,
+            frames: frames as u32,
+        })
+    }
+}
+
+impl Drop for Decoder {
+    fn drop(&mut self) {
+        // SAFETY: both pointers are live and ours; after this nothing uses them. The
+        // argument strings are dropped after this body.
+        unsafe {
+            ps_free(self.ps);
+            cmd_ln_free_r(self.config);
+        }
+    }
+}
+
+/// What one decoder made of an utterance.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Decoded {
+    text: String,
+    score: i64,
+    ascr: i64,
+    frames: u32,
+}
+
+/// The scores behind the last result, for tuning and logs.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Scores {
+    /// The grammar decoder's transcript.
+    pub text: String,
+    /// Acoustic score of the grammar path (log domain, score units).
+    pub grammar_ascr: i64,
+    /// Acoustic score of the free phone loop (0 without the second pass).
+    pub phone_ascr: i64,
+    /// 10 ms frames in the utterance.
+    pub frames: u32,
+    /// `(grammar_ascr - phone_ascr) / frames` (0 without the second pass, −∞ for a
+    /// rejected transcript): near 0 for speech the grammar
+    /// explains.
+    pub llr_per_frame: f64,
+}
+
+/// The PocketSphinx recognizer with garbage-loop rejection.
+pub struct PocketSphinx {
+    grammar: Decoder,
+    /// The second pass and its threshold.
+    phone: Option<(Decoder, f64)>,
+    /// The sentences that are accepted.
+    phrases: std::collections::HashSet<String>,
+    in_utterance: bool,
+    last: Scores,
+}
+
+/// Checks that a model file or directory exists, naming it when it does not.
+fn require(path: &Path, what: &str) -> Result<(), AsrError> {
+    if path.exists() {
+        Ok(())
+    } else {
+        Err(AsrError::Model(format!(
+            "{what} not found: {}",
+            path.display()
+        )))
+    }
+}
+
+impl PocketSphinx {
+    /// Loads the model of `cfg` (`hmm_dir`, `dict_path`, `phone_lm_path`) restricted to
+    /// `grammar`. Missing files are [`AsrError::Model`] naming the path; words missing
+    /// from the dictionary are [`AsrError::Grammar`] naming the words.
+    pub fn new(cfg: &RecognizerConfig, grammar: &Grammar) -> Result<Self, AsrError> {
+        require(&cfg.hmm_dir, "acoustic model directory")?;
+        for file in ["mdef", "means", "variances", "transition_matrices"] {
+            require(&cfg.hmm_dir.join(file), "acoustic model file")?;
+        }
+        require(&cfg.dict_path, "pronunciation dictionary")?;
+        if cfg.reject_below_per_frame.is_some() {
+            require(&cfg.phone_lm_path, "phone language model")?;
+        }
+        if grammar.is_empty() {
+            return Err(AsrError::Grammar("the grammar has no sentence".into()));
+        }
+        let hmm = path_str(&cfg.hmm_dir)?;
+        let dict = path_str(&cfg.dict_path)?;
+        let common = [("-hmm", hmm), ("-dict", dict), ("-logfn", "/dev/null")];
+        let started = std::time::Instant::now();
+        let mut g = Decoder::new(&common)?;
+        grammar.check_words(|w| g.knows(w))?;
+        g.set_jsgf("grammar", &grammar.jsgf())?;
+        let phone = match cfg.reject_below_per_frame {
+            Some(threshold) => {
+                let mut phone_args = common.to_vec();
+                phone_args.push(("-allphone", path_str(&cfg.phone_lm_path)?));
+                Some((Decoder::new(&phone_args)?, threshold))
+            }
+            None => None,
+        };
+        tracing::debug!(
+            elapsed_ms = started.elapsed().as_millis() as u64,
+            words = grammar.words().len(),
+            "pocketsphinx loaded"
+        );
+        Ok(Self {
+            grammar: g,
+            phone,
+            phrases: grammar.phrases().into_iter().collect(),
+            in_utterance: false,
+            last: Scores::default(),
+        })
+    }
+
+    /// The scores behind the last [`Recognizer::end`].
+    pub fn last_scores(&self) -> &Scores {
+        &self.last
+    }
+
+    /// The confidence of a log-likelihood ratio per frame: 0 below the threshold, then
+    /// linear up to 1 at a ratio of 0.
+    pub fn confidence(llr_per_frame: f64, reject_below: f64) -> f32 {
+        if llr_per_frame < reject_below || reject_below >= 0.0 {
+            return 0.0;
+        }
+        let c = 1.0 - llr_per_frame / reject_below;
+        (c.clamp(0.0, 1.0) as f32).max(f32::EPSILON)
+    }
+}
+
+impl Recognizer for PocketSphinx {
+    fn name(&self) -> &str {
+        "pocketsphinx"
+    }
+
+    fn begin(&mut self) -> Result<(), AsrError> {
+        if self.in_utterance {
+            // A previous utterance was abandoned; close it first.
+            self.grammar.finish()?;
+            if let Some((p, _)) = &mut self.phone {
+                p.finish()?;
+            }
+        }
+        self.grammar.start()?;
+        if let Some((p, _)) = &mut self.phone {
+            p.start()?;
+        }
+        self.in_utterance = true;
+        Ok(())
+    }
+
+    fn feed(&mut self, pcm: &[i16]) -> Result<(), AsrError> {
+        if !self.in_utterance {
+            self.begin()?;
+        }
+        self.grammar.process(pcm)?;
+        match &mut self.phone {
+            Some((p, _)) => p.process(pcm),
+            None => Ok(()),
+        }
+    }
+
+    fn end(&mut self) -> Result<Heard, AsrError> {
+        if !self.in_utterance {
+            return Ok(Heard {
+                text: String::new(),
+                confidence: 0.0,
+            });
+        }
+        self.in_utterance = false;
+        let g = self.grammar.finish()?;
+        let in_grammar = self.phrases.contains(&g.text);
+        let (phone_ascr, llr_per_frame, confidence) = match &mut self.phone {
+            Some((p, threshold)) => {
+                let p = p.finish()?;
+                let llr = if g.frames == 0 || !in_grammar {
+                    f64::NEG_INFINITY
+                } else {
+                    (g.ascr - p.ascr) as f64 / f64::from(g.frames)
+                };
+                (p.ascr, llr, Self::confidence(llr, *threshold))
+            }
+            None => (0, 0.0, if in_grammar { 1.0 } else { 0.0 }),
+        };
+        let p = Decoded { ascr: phone_ascr, ..Decoded::default() };
+        tracing::debug!(
+            text = g.text,
+            grammar_ascr = g.ascr,
+            phone_ascr = p.ascr,
+            grammar_score = g.score,
+            frames = g.frames,
+            llr_per_frame,
+            confidence,
+            "pocketsphinx"
+        );
+        self.last = Scores {
+            text: g.text.clone(),
+            grammar_ascr: g.ascr,
+            phone_ascr: p.ascr,
+            frames: g.frames,
+            llr_per_frame,
+        };
+        Ok(Heard {
+            text: g.text,
+            confidence,
+        })
+    }
+}
