@@ -270,7 +270,7 @@ fn push_below_hundred(n: u64, out: &mut Vec<&'static str>) {
         10..=19 => out.push(TEENS[(n - 10) as usize]),
         _ => {
             out.push(TENS[(n / 10) as usize]);
-            if n % 10 > 0 {
+            if !n.is_multiple_of(10) {
                 out.push(digit_word((n % 10) as u8, false));
             }
         }
@@ -281,7 +281,7 @@ fn push_below_thousand(n: u64, and: bool, out: &mut Vec<&'static str>) {
     if n >= 100 {
         out.push(digit_word((n / 100) as u8, false));
         out.push("hundred");
-        if n % 100 > 0 {
+        if !n.is_multiple_of(100) {
             if and {
                 out.push("and");
             }
@@ -309,7 +309,7 @@ pub fn cardinal_words(n: u64, and: bool) -> String {
     if n >= 1000 {
         push_below_thousand(n / 1000, and, &mut out);
         out.push("thousand");
-        if n % 1000 > 0 {
+        if !n.is_multiple_of(1000) {
             if and && n % 1000 < 100 {
                 out.push("and");
             }
@@ -392,11 +392,11 @@ pub fn room_number_spellings(digits: &str) -> Vec<String> {
         digits_words(digits, true),
         digits_words(digits, false),
     ];
-    if !digits.starts_with('0') || digits.len() == 1 {
-        if let Ok(n) = digits.parse::<u64>() {
-            out.push(cardinal_words(n, false));
-            out.push(cardinal_words(n, true));
-        }
+    if (!digits.starts_with('0') || digits.len() == 1)
+        && let Ok(n) = digits.parse::<u64>()
+    {
+        out.push(cardinal_words(n, false));
+        out.push(cardinal_words(n, true));
     }
     out.sort();
     out.dedup();

@@ -436,7 +436,11 @@ mod tests {
         assert!(j.contains("public <utterance> = <navigate> | <nearest> | <fixed>;"));
         assert!(j.contains("(take me to | go to | navigate to | where is) <navigate_body>"));
         assert!(j.contains("room one oh four"));
-        assert!(!j.chars().any(|c| c.is_ascii_digit()));
+        assert!(
+            !j.lines()
+                .skip(1)
+                .any(|l| l.contains(|c: char| c.is_ascii_digit()))
+        );
     }
 
     #[test]

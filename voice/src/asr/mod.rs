@@ -151,7 +151,7 @@ impl Default for RecognizerConfig {
 }
 
 /// The default of [`RecognizerConfig::reject_below_per_frame`].
-pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -10.0;
+pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -16.0;
 
 /// Makes the recognizer `cfg` names, restricted to `grammar`. Model problems are found
 /// here, at start-up ([`AsrError::Model`], [`AsrError::Grammar`]); a backend that is not

@@ -333,6 +333,13 @@ impl PocketSphinx {
             Some(threshold) => {
                 let mut phone_args = common.to_vec();
                 phone_args.push(("-allphone", path_str(&cfg.phone_lm_path)?));
+                // Context-independent phones and narrower beams: the full triphone loop
+                // decoded at several times real time on this machine.
+                phone_args.extend([
+                    ("-allphone_ci", "yes"),
+                    ("-beam", "1e-20"),
+                    ("-pbeam", "1e-20"),
+                ]);
                 Some((Decoder::new(&phone_args)?, threshold))
             }
             None => None,
@@ -421,7 +428,10 @@ impl Recognizer for PocketSphinx {
             }
             None => (0, 0.0, if in_grammar { 1.0 } else { 0.0 }),
         };
-        let p = Decoded { ascr: phone_ascr, ..Decoded::default() };
+        let p = Decoded {
+            ascr: phone_ascr,
+            ..Decoded::default()
+        };
         tracing::debug!(
             text = g.text,
             grammar_ascr = g.ascr,

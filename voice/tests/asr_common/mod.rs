@@ -1,6 +1,6 @@
 //! Shared by the recognizer tests and the bench: the fixture manifest and a grammar of
 //! the simulated building's destinations.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used)]
 
 use std::path::PathBuf;
 
