@@ -1,7 +1,7 @@
 //! Speech in: recognizers that turn one utterance of 16 kHz mono audio into [`Heard`].
 //!
-//! The live stream is cut into utterances by [`crate::vad::Endpointer`]; each utterance
-//! is fed to a [`Recognizer`] (streaming: [`Recognizer::begin`], [`Recognizer::feed`] as
+//! The live stream is cut into utterances by `crate::vad::Endpointer` (when it
+//! lands); each utterance is fed to a [`Recognizer`] (streaming: [`Recognizer::begin`], [`Recognizer::feed`] as
 //! audio arrives, [`Recognizer::end`] after the endpoint, so decoding overlaps speech).
 //! Recognition is restricted to a grammar of what the dialog understands; speech outside
 //! it is *rejected* (`confidence` 0) rather than forced onto a command.
