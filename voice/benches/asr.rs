@@ -66,7 +66,7 @@ fn bench(c: &mut Criterion) {
         return;
     };
     let samples = pcm.samples;
-    c.bench_function("decode take-me-to-room-104 (2.9 s) whole", |b| {
+    c.bench_function("decode take-me-to-room-104 (3.2 s) whole", |b| {
         b.iter(|| black_box(r.recognize(black_box(&samples))))
     });
     c.bench_function("end() after streaming take-me-to-room-104", |b| {
