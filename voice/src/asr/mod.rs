@@ -17,7 +17,7 @@
 //!
 //! ```toml
 //! backend = "auto"          # "auto" | "pocketsphinx" | "vosk" | "text"
-//! min_confidence = 0.2      # below: rejected
+//! min_confidence = 0.0      # below: rejected (0: the backend's own rejection only)
 //! # vosk_model_dir = "/opt/vosk-model-en"
 //! ```
 
@@ -132,7 +132,8 @@ pub struct RecognizerConfig {
     /// Vosk model directory; `None`: Vosk is not used by `auto`.
     pub vosk_model_dir: Option<PathBuf>,
     /// Any backend: results with a lower confidence are reported as rejected
-    /// (confidence 0).
+    /// (confidence 0). Default 0: only the backend's own rejection (for PocketSphinx,
+    /// `reject_below_per_frame`, which maps onto confidence 0 … 1 above it).
     pub min_confidence: f32,
 }
 
@@ -145,7 +146,7 @@ impl Default for RecognizerConfig {
             phone_lm_path: PathBuf::from(DEBIAN_MODEL_DIR).join("en-us-phone.lm.bin"),
             reject_below_per_frame: Some(DEFAULT_REJECT_BELOW_PER_FRAME),
             vosk_model_dir: None,
-            min_confidence: 0.2,
+            min_confidence: 0.0,
         }
     }
 }
