@@ -1,7 +1,7 @@
 //! Speech in: recognizers that turn one utterance of 16 kHz mono audio into [`Heard`].
 //!
-//! The live stream is cut into utterances by [`crate::vad::Endpointer`]; each utterance
-//! is fed to a [`Recognizer`] (streaming: [`Recognizer::begin`], [`Recognizer::feed`] as
+//! The live stream is cut into utterances by `crate::vad::Endpointer` (when it
+//! lands); each utterance is fed to a [`Recognizer`] (streaming: [`Recognizer::begin`], [`Recognizer::feed`] as
 //! audio arrives, [`Recognizer::end`] after the endpoint, so decoding overlaps speech).
 //! Recognition is restricted to a grammar of what the dialog understands; speech outside
 //! it is *rejected* (`confidence` 0) rather than forced onto a command.
@@ -17,7 +17,7 @@
 //!
 //! ```toml
 //! backend = "auto"          # "auto" | "pocketsphinx" | "vosk" | "text"
-//! min_confidence = 0.2      # below: rejected
+//! min_confidence = 0.0      # below: rejected (0: the backend's own rejection only)
 //! # vosk_model_dir = "/opt/vosk-model-en"
 //! ```
 
@@ -132,7 +132,8 @@ pub struct RecognizerConfig {
     /// Vosk model directory; `None`: Vosk is not used by `auto`.
     pub vosk_model_dir: Option<PathBuf>,
     /// Any backend: results with a lower confidence are reported as rejected
-    /// (confidence 0).
+    /// (confidence 0). Default 0: only the backend's own rejection (for PocketSphinx,
+    /// `reject_below_per_frame`, which maps onto confidence 0 … 1 above it).
     pub min_confidence: f32,
 }
 
@@ -145,13 +146,13 @@ impl Default for RecognizerConfig {
             phone_lm_path: PathBuf::from(DEBIAN_MODEL_DIR).join("en-us-phone.lm.bin"),
             reject_below_per_frame: Some(DEFAULT_REJECT_BELOW_PER_FRAME),
             vosk_model_dir: None,
-            min_confidence: 0.2,
+            min_confidence: 0.0,
         }
     }
 }
 
 /// The default of [`RecognizerConfig::reject_below_per_frame`].
-pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -10.0;
+pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -16.0;
 
 /// Makes the recognizer `cfg` names, restricted to `grammar`. Model problems are found
 /// here, at start-up ([`AsrError::Model`], [`AsrError::Grammar`]); a backend that is not
