@@ -21,6 +21,21 @@
 //! walk_speed_m_s = 1.0
 //! turn_rate_deg_s = 45
 //!
+//! [voice.recognizer]        # `waymark guide`
+//! backend = "auto"          # best built in: vosk (with a model), else pocketsphinx
+//!
+//! [voice.speaker]
+//! backend = "auto"          # espeak (scripted and cpal), else tts, else text
+//! voice = "en-us"
+//! rate_wpm = 160
+//!
+//! [voice.vad]
+//! hangover_s = 0.25         # the quiet that ends an utterance
+//!
+//! [voice.audio]             # --voice mic
+//! input = "default"
+//! output = "default"
+//!
 //! [placement]               # `waymark plan` and `waymark sweep`
 //! range_m = 4.25            # tracking range (a 20 cm marker); --range overrides
 //! candidate_clearance_m = 0.3
@@ -90,6 +105,36 @@ impl GuidanceSection {
     }
 }
 
+/// Speech in and out (`waymark guide`).
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VoiceSection {
+    /// The recognizer: `backend = "auto" | "pocketsphinx" | "vosk" | "text"`, models.
+    pub recognizer: waymark_voice::asr::RecognizerConfig,
+    /// Speech output: `backend = "auto" | "espeak" | "tts" | "text"`, voice, rate.
+    pub speaker: waymark_voice::speech::SpeakerConfig,
+    /// Endpointing of the live stream.
+    pub vad: waymark_voice::vad::VadConfig,
+    /// The prompt queue: waits and rate limits.
+    pub queue: waymark_voice::speech::queue::QueueConfig,
+    /// Audio devices of `--voice mic`.
+    pub audio: AudioSection,
+}
+
+/// Audio devices (`--voice mic`, feature `cpal`).
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AudioSection {
+    /// The microphone: a cpal device id or name (`alsa:default`, `voicetest`); none = the
+    /// system default.
+    pub input: Option<String>,
+    /// The loudspeaker or headphones; none = the system default.
+    pub output: Option<String>,
+    /// Pace capture and playback by the wall clock: only for devices without a clock of
+    /// their own (the ALSA `null` and `file` devices of the tests, `packaging/alsa/`).
+    pub paced: bool,
+}
+
 /// The whole configuration.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -109,6 +154,8 @@ pub struct Config {
     /// Marker placement (`waymark plan`, `waymark sweep`); `--range` / `--marker-size`
     /// override `range_m`.
     pub placement: PlacementConfig,
+    /// Speech in and out.
+    pub voice: VoiceSection,
 }
 
 impl Config {

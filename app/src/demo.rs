@@ -365,11 +365,15 @@ impl Simulation {
         self.dialog.phraser().say(prompt)
     }
 
+    /// True when the newest pose is younger than the staleness limit.
+    pub fn pose_fresh(&self) -> bool {
+        self.last_pose_stamp_s
+            .is_some_and(|s| self.now_s - s <= self.stale_after_s)
+    }
+
     /// Notes that `prompt` is being said now, and whether the newest pose was fresh.
     pub fn record_prompt(&mut self, prompt: &Prompt) {
-        let fresh = self
-            .last_pose_stamp_s
-            .is_some_and(|s| self.now_s - s <= self.stale_after_s);
+        let fresh = self.pose_fresh();
         self.outcome
             .prompts
             .push((self.now_s, prompt.clone(), fresh));

@@ -24,7 +24,7 @@
 
 use std::collections::HashMap;
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
@@ -142,6 +142,15 @@ pub enum Entry {
         /// Why: barge-in or a safety prompt.
         reason: &'static str,
     },
+    /// A queued prompt was not said.
+    Dropped {
+        /// Time, seconds.
+        t_s: f64,
+        /// The prompt's text.
+        text: String,
+        /// Why.
+        reason: &'static str,
+    },
     /// A note from the simulation (not spoken).
     Note {
         /// Time, seconds.
@@ -184,6 +193,9 @@ impl std::fmt::Display for Entry {
             ),
             Entry::Cut { t_s, text, reason } => {
                 write!(f, "[{t_s:7.2} s] cut off : {text} ({reason})")
+            }
+            Entry::Dropped { t_s, text, reason } => {
+                write!(f, "[{t_s:7.2} s] dropped : {text} ({reason})")
             }
             Entry::Note { t_s, text } => write!(f, "[{t_s:7.2} s]   (sim) : {text}"),
         }
@@ -252,6 +264,7 @@ impl Voice {
             match a {
                 Action::Say(prompt) => {
                     let text = sim.phrase(&prompt);
+                    tracing::debug!(t_s = sim.now_s(), text, "queued");
                     self.queue
                         .push(text.clone(), prompt.priority(), sim.now_s());
                     self.prompts.insert(text, prompt);
@@ -461,6 +474,17 @@ pub fn run_loop(
                 q
             }
         };
+        // Safety: a movement prompt that waited in the queue while the pose went stale
+        // is never said (the dialog has asked the wearer to stop meanwhile).
+        let prompt = voice.prompts.get(&queued.text).cloned();
+        if prompt.as_ref().is_some_and(|p| p.is_movement()) && !sim.pose_fresh() {
+            voice.entries.push(Entry::Dropped {
+                t_s: now,
+                text: queued.text,
+                reason: "the pose went stale while it waited",
+            });
+            continue;
+        }
         let t0 = Instant::now();
         let spoken = waymark_voice::numbers::speakable(&queued.text);
         let (file, duration_s) = match &mut output {
@@ -496,7 +520,7 @@ pub fn run_loop(
             duration_s: duration_s.unwrap_or(0.0),
         });
         let mut arrival = false;
-        if let Some(prompt) = voice.prompts.get(&queued.text).cloned() {
+        if let Some(prompt) = prompt {
             sim.record_prompt(&prompt);
             sim.obey(&prompt);
             arrival = prompt.is_arrival();
@@ -535,7 +559,9 @@ pub fn run(cfg: &Config, args: &GuideArgs) -> anyhow::Result<()> {
         }
         VoiceMode::Wav => {
             let Some(input) = &args.input else {
-                bail!("--voice wav needs --input IN.wav (16 kHz mono is best; any PCM WAV is converted)");
+                bail!(
+                    "--voice wav needs --input IN.wav (16 kHz mono is best; any PCM WAV is converted)"
+                );
             };
             let pcm = audio::wav::read_16k(input)?;
             let grammar = waymark_voice::asr::grammar::Grammar::for_dialog(

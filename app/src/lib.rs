@@ -9,6 +9,8 @@ pub mod demo;
 pub mod detect_cmd;
 pub mod eval_cmd;
 pub mod font;
+pub mod guide;
+pub mod guide_live;
 pub mod map_cmd;
 pub mod map_sim;
 pub mod place;

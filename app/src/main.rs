@@ -3,7 +3,7 @@
 //! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
 //! every device (real or simulated) in `waymark-backends`.
 
-use waymark::{config, demo, eval_cmd, map_cmd, plan, sweep};
+use waymark::{config, demo, eval_cmd, guide, map_cmd, plan, sweep};
 
 #[cfg(feature = "opencv")]
 use waymark::detect_cmd;
@@ -43,6 +43,18 @@ enum Command {
     /// four", "yes", ...) to arrival. With --interactive you type what the wearer says.
     /// It writes demo.png (map, path graph, route, walked track) and transcript.txt.
     Demo(demo::DemoArgs),
+
+    /// The navigation loop with real speech: a WAV file or the microphone in, spoken
+    /// prompts out, on the demo building with the simulated walker.
+    ///
+    /// --voice wav --input IN.wav (the scripted mode) feeds the WAV through the
+    /// endpointer and the recognizer into the dialog and writes every prompt as a
+    /// numbered WAV (001.wav, …) plus transcript.txt (what was heard and said, when) and
+    /// guide.png into --out. --voice mic listens live (feature `cpal`); --voice text
+    /// reads typed lines. The recognizer and speaker are the best compiled in
+    /// (pocketsphinx and espeak-ng in a `full` build); `[voice]` in the config picks
+    /// others (vosk with a model, tts through speech-dispatcher).
+    Guide(guide::GuideArgs),
 
     /// Prepare a ROS map for navigation: map.yaml in, path graph, markers, pictures and
     /// a summary out.
@@ -93,6 +105,7 @@ fn main() -> ExitCode {
     init_logging(cli.verbose);
     let result = config::Config::load(cli.config.as_deref()).and_then(|cfg| match cli.command {
         Command::Demo(args) => demo::run(&cfg, &args),
+        Command::Guide(args) => guide::run(&cfg, &args),
         Command::Plan(args) => plan::run(&cfg, &args),
         Command::Sweep(args) => sweep::run(&cfg, &args),
         Command::Map(args) => map_cmd::run(&args),

@@ -2,6 +2,9 @@
 //!
 //! Modules:
 //! - `demo`: the simulated walk from "take me to room 104" to arrival, and its safety.
+//! - `guide`: spoken conversations through `waymark guide`'s loop (PocketSphinx in,
+//!   espeak-ng out): to arrival, every prompt recognised back; rejection; barge-in; bad
+//!   input (features `pocketsphinx` and `espeak`).
 //! - `plan`: `waymark plan` on real public maps (skips without `../shared/data`).
 //! - `mapping`: the simulated mapping run (`waymark map --sim`) on both sites: survey,
 //!   maps, the paper's evaluation, the pose graph against the chain, bad arguments.
@@ -9,6 +12,8 @@
 //!   brute-force line of sight, `bound ≤ better ≤ paper`, bad input, the sweep.
 
 mod demo;
+#[cfg(all(feature = "pocketsphinx", feature = "espeak"))]
+mod guide;
 mod mapping;
 mod placement;
 mod plan;

@@ -281,7 +281,9 @@ impl Endpointer {
         if self.frames_seen.is_multiple_of(10) {
             self.block_minima.push_back(self.block_min);
             self.block_min = f64::INFINITY;
-            let blocks = (self.cfg.floor_window_s / (10.0 * self.frame_s())).round().max(1.0);
+            let blocks = (self.cfg.floor_window_s / (10.0 * self.frame_s()))
+                .round()
+                .max(1.0);
             while self.block_minima.len() > blocks as usize {
                 self.block_minima.pop_front();
             }

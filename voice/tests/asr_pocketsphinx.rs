@@ -58,7 +58,10 @@ fn accuracy_and_rejection_on_the_fixtures() {
             row.oog_total += 1;
             if !heard.rejected() {
                 row.false_accept += 1;
-                if matches!(said, Intent::Yes | Intent::No) {
+                if matches!(
+                    said,
+                    Intent::Yes | Intent::No | Intent::Cancel | Intent::Choose { .. }
+                ) {
                     row.yes_no_accept += 1;
                 }
             }
@@ -115,7 +118,7 @@ fn accuracy_and_rejection_on_the_fixtures() {
         range(&oog_llr)
     );
 
-    // Bounds measured with the default threshold (-16 per frame); see the report.
+    // Bounds measured with the default thresholds (-16.5 / -22 / -23.5 per frame by intent).
     for ((voice, speed, noise), row) in &table {
         let floor = floor(voice, noise);
         assert!(
@@ -131,16 +134,18 @@ fn accuracy_and_rejection_on_the_fixtures() {
         );
         assert_eq!(
             row.yes_no_accept, 0,
-            "{voice} {speed} {noise}: out-of-grammar speech accepted as yes or no"
+            "{voice} {speed} {noise}: out-of-grammar speech accepted as yes, no, a choice or cancel"
         );
     }
     assert!(
-        totals.intent_ok >= 30,
+        totals.intent_ok >= 38,
         "{} in-grammar right",
         totals.intent_ok
     );
+    // Every false accept is harmless (a question, or a request that the dialog confirms):
+    // checked per row above (`yes_no_accept`, which counts yes, no, cancel and choices).
     assert!(
-        totals.false_accept <= 6,
+        totals.false_accept <= 10,
         "{} false accepts",
         totals.false_accept
     );
@@ -151,8 +156,8 @@ fn accuracy_and_rejection_on_the_fixtures() {
 /// costing most of the misses.
 fn floor(voice: &str, noise: &str) -> u32 {
     match (voice, noise) {
-        ("en-us", "clean") => 5,
-        ("en-us", _) => 1,
+        ("en-us", "clean") => 6,
+        ("en-us", _) => 2,
         _ => 3,
     }
 }

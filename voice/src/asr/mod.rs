@@ -125,10 +125,17 @@ pub struct RecognizerConfig {
     pub phone_lm_path: PathBuf,
     /// PocketSphinx rejection: the acoustic log-likelihood ratio of the grammar path
     /// against a free phone loop, per 10 ms frame (score units; 0 means the grammar
-    /// explains the audio as well as free phones). Utterances below it are rejected.
-    /// `None`: no phone-loop pass (a grammar result is always accepted). Tuned on
-    /// `tests/fixtures/wav`.
+    /// explains the audio as well as free phones). This threshold is for the sentences
+    /// that act at once: answers (yes, no, "the first one") and cancel/stop; below it
+    /// they are rejected. `None`: no phone-loop pass (a grammar result is always
+    /// accepted). Tuned on `tests/fixtures/wav`.
     pub reject_below_per_frame: Option<f64>,
+    /// The threshold for questions the wearer asks (where am I, repeat, help, how far,
+    /// what is next): a false accept only makes waymark say something.
+    pub reject_questions_below_per_frame: f64,
+    /// The threshold for requests to go somewhere: a false accept only makes waymark ask
+    /// "Shall I take you there?", which needs a "yes" at the strict threshold.
+    pub reject_requests_below_per_frame: f64,
     /// Vosk model directory; `None`: Vosk is not used by `auto`.
     pub vosk_model_dir: Option<PathBuf>,
     /// Any backend: results with a lower confidence are reported as rejected
@@ -145,6 +152,8 @@ impl Default for RecognizerConfig {
             dict_path: PathBuf::from(DEBIAN_MODEL_DIR).join("cmudict-en-us.dict"),
             phone_lm_path: PathBuf::from(DEBIAN_MODEL_DIR).join("en-us-phone.lm.bin"),
             reject_below_per_frame: Some(DEFAULT_REJECT_BELOW_PER_FRAME),
+            reject_questions_below_per_frame: -22.0,
+            reject_requests_below_per_frame: -23.5,
             vosk_model_dir: None,
             min_confidence: 0.0,
         }
@@ -152,7 +161,7 @@ impl Default for RecognizerConfig {
 }
 
 /// The default of [`RecognizerConfig::reject_below_per_frame`].
-pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -16.0;
+pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -16.5;
 
 /// Makes the recognizer `cfg` names, restricted to `grammar`. Model problems are found
 /// here, at start-up ([`AsrError::Model`], [`AsrError::Grammar`]); a backend that is not

@@ -7,13 +7,21 @@
 //! grammar decoder so that `end()` stays fast. The acoustic log-likelihood ratio of the
 //! grammar path against the phone loop per 10 ms frame is near 0 (or above) when the
 //! grammar explains the audio as well as free phones do, and falls when the grammar
-//! had to force it. Below [`RecognizerConfig::reject_below_per_frame`] the utterance is
-//! rejected (confidence 0, the transcript kept as the best guess); above, the ratio
-//! maps linearly onto a confidence (threshold → 0, ratio 0 or more → 1). An empty
-//! transcript (no grammar path reached the end) is rejected too.
+//! had to force it. Below a threshold the utterance is rejected (confidence 0, the
+//! transcript kept as the best guess); above, the ratio maps linearly onto a confidence
+//! (threshold → 0.5, ratio 0 or more → 1). An empty transcript (no grammar path reached
+//! the end) is rejected too.
 //!
-//! Measured on the fixtures the ratio separates only partly (see the tests' table),
-//! so the dialog's yes/no confirmation stays necessary. A garbage alternative inside
+//! The threshold depends on what the sentence would do: strict
+//! ([`RecognizerConfig::reject_below_per_frame`]) for answers and cancel, which act at
+//! once; looser for questions and looser still for requests to go somewhere, which the
+//! dialog confirms with a yes/no question. Measured on the fixtures the ratio separates
+//! only partly (see the tests' table): with one threshold of −16, 34 of 64 in-grammar
+//! fixtures came through; weighted (−16.5 / −22 / −23.5), 40 do, and every
+//! out-of-grammar sentence that gets through becomes a question or a confirmed request,
+//! never a yes, no or cancel. The requests' threshold is not lower because real speech
+//! outside the grammar ("go forward ten meters", PocketSphinx's own test recording)
+//! scores −24.4 as "go to fire extinguisher". A garbage alternative inside
 //! the JSGF (a loop of common words) was tried and won even on clean in-grammar speech
 //! whatever its weight; it is not used.
 //!
@@ -26,6 +34,7 @@ use std::path::Path;
 use std::ptr;
 
 use crate::asr::{AsrError, Grammar, Heard, Recognizer, RecognizerConfig};
+use crate::intent::Intent;
 
 /// Opaque `ps_decoder_t`.
 #[repr(C)]
@@ -283,11 +292,44 @@ pub struct Scores {
     pub llr_per_frame: f64,
 }
 
+/// Rejection thresholds by what a false accept would cost (log-likelihood ratio per
+/// frame). Measured on the fixtures (`cargo run --release -p waymark-voice --features
+/// pocketsphinx --example asr_scores`): long sentences score lower than one-word
+/// answers for the right words, so one threshold either rejects half the requests or
+/// lets out-of-grammar speech through as "no". Weighting by consequence keeps every
+/// false accept harmless: out-of-grammar speech may become a question ("what can I
+/// say") or a request that is then confirmed, never a yes, a no or a cancel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Thresholds {
+    /// Answers and cancel/stop: they act at once.
+    strict: f64,
+    /// Questions: a false accept makes waymark say something.
+    questions: f64,
+    /// Requests to go somewhere: confirmed before anything happens.
+    requests: f64,
+}
+
+impl Thresholds {
+    fn for_text(&self, text: &str) -> f64 {
+        match crate::intent::parse(text) {
+            Intent::GoTo { .. } | Intent::Nearest { .. } => self.requests,
+            Intent::WhereAmI
+            | Intent::Repeat
+            | Intent::Help
+            | Intent::HowFar
+            | Intent::WhatNext => self.questions,
+            Intent::Yes | Intent::No | Intent::Choose { .. } | Intent::Cancel | Intent::Unknown => {
+                self.strict
+            }
+        }
+    }
+}
+
 /// The PocketSphinx recognizer with garbage-loop rejection.
 pub struct PocketSphinx {
     grammar: Decoder,
-    /// The second pass and its threshold.
-    phone: Option<(Decoder, f64)>,
+    /// The second pass and its thresholds.
+    phone: Option<(Decoder, Thresholds)>,
     /// The sentences that are accepted.
     phrases: std::collections::HashSet<String>,
     in_utterance: bool,
@@ -340,7 +382,14 @@ impl PocketSphinx {
                     ("-beam", "1e-20"),
                     ("-pbeam", "1e-20"),
                 ]);
-                Some((Decoder::new(&phone_args)?, threshold))
+                Some((
+                    Decoder::new(&phone_args)?,
+                    Thresholds {
+                        strict: threshold,
+                        questions: cfg.reject_questions_below_per_frame.min(threshold),
+                        requests: cfg.reject_requests_below_per_frame.min(threshold),
+                    },
+                ))
             }
             None => None,
         };
@@ -363,14 +412,16 @@ impl PocketSphinx {
         &self.last
     }
 
-    /// The confidence of a log-likelihood ratio per frame: 0 below the threshold, then
-    /// linear up to 1 at a ratio of 0.
+    /// The confidence of a log-likelihood ratio per frame: 0 below the threshold
+    /// (rejected), then linear from 0.5 at the threshold up to 1 at a ratio of 0. An
+    /// accepted result is never below 0.5, so the dialog's default `min_confidence`
+    /// (0.5) acts on exactly what the recognizer accepts.
     pub fn confidence(llr_per_frame: f64, reject_below: f64) -> f32 {
         if llr_per_frame < reject_below || reject_below >= 0.0 {
             return 0.0;
         }
         let c = 1.0 - llr_per_frame / reject_below;
-        (c.clamp(0.0, 1.0) as f32).max(f32::EPSILON)
+        (0.5 + 0.5 * c.clamp(0.0, 1.0)) as f32
     }
 }
 
@@ -417,14 +468,15 @@ impl Recognizer for PocketSphinx {
         let g = self.grammar.finish()?;
         let in_grammar = self.phrases.contains(&g.text);
         let (phone_ascr, llr_per_frame, confidence) = match &mut self.phone {
-            Some((p, threshold)) => {
+            Some((p, thresholds)) => {
                 let p = p.finish()?;
                 let llr = if g.frames == 0 || !in_grammar {
                     f64::NEG_INFINITY
                 } else {
                     (g.ascr - p.ascr) as f64 / f64::from(g.frames)
                 };
-                (p.ascr, llr, Self::confidence(llr, *threshold))
+                let threshold = thresholds.for_text(&g.text);
+                (p.ascr, llr, Self::confidence(llr, threshold))
             }
             None => (0, 0.0, if in_grammar { 1.0 } else { 0.0 }),
         };

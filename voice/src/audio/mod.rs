@@ -121,7 +121,9 @@ pub enum AudioError {
         /// Why.
         reason: String,
     },
-    /// A live audio device failed (feature `cpal`).
+    /// A live audio device (feature `cpal`) was not found, refused to open or start, or
+    /// was lost while running (unplugged). The message names the device and lists those
+    /// available; reopening the device is the retry.
     #[error("audio device: {0}")]
     Device(String),
 }

@@ -3,7 +3,7 @@
 //! [`read`] takes any PCM WAV hound can parse — 8/16/24/32-bit integer or 32-bit float,
 //! any number of channels, any rate — and gives mono 16-bit at the file's rate
 //! (channels averaged); [`read_16k`] also resamples to 16 kHz. A file that is not WAV, is
-//! truncated or is empty is an [`AudioError::Format`] naming the file. [`write`] writes
+//! truncated or is empty is an [`AudioError::Format`] naming the file. [`write()`] writes
 //! 16-bit mono through a temporary file and a rename, so a crash never leaves half a file.
 
 use std::path::Path;

@@ -235,12 +235,10 @@ impl PromptQueue {
     fn start(&mut self, i: usize, now_s: f64) -> Queued {
         let q = self.pending.remove(i);
         match q.priority {
-            Priority::Safety => {
-                // Belt and braces: push already dropped older Guidance.
-                let t = q.enqueued_s;
-                self.pending
-                    .retain(|p| p.priority != Priority::Guidance || p.enqueued_s > t);
-            }
+            // Guidance queued before this prompt was dropped when it was pushed; what is
+            // queued now came after it ("Stop." then "Go straight", in one breath) and
+            // stays, even with the same time stamp.
+            Priority::Safety => {}
             Priority::Guidance => self.last_guidance_start_s = Some(now_s),
             Priority::Information => self.last_information_start_s = Some(now_s),
         }

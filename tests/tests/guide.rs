@@ -1,0 +1,259 @@
+//! `waymark guide --voice wav`: spoken conversations to arrival, closed loop.
+//!
+//! The wearer's side is audio (the committed fixture `conversation-104.wav`, or
+//! sentences synthesised here by espeak-ng); the recognizer is PocketSphinx with the
+//! dialog's grammar; every prompt is synthesised to a WAV and recognised back with a
+//! grammar of the prompts' own sentences.
+
+use std::path::{Path, PathBuf};
+
+use waymark::config::Config;
+use waymark::guide::{self, Entry, GuideArgs, Output, PcmSource};
+use waymark_backends::sim::building::demo_building;
+use waymark_voice::asr::grammar::Grammar;
+use waymark_voice::asr::{self, Recognizer, RecognizerConfig};
+use waymark_voice::audio::{self, Pcm, RATE_HZ};
+use waymark_voice::speech::{self, SpeakerConfig, Synthesizer};
+
+type R<T = ()> = Result<T, Box<dyn std::error::Error>>;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/wav")
+        .join(name)
+}
+
+fn recognizer() -> R<Box<dyn Recognizer>> {
+    let grammar = Grammar::for_dialog(&demo_building().destinations);
+    Ok(asr::open(&RecognizerConfig::default(), &grammar)?)
+}
+
+fn synthesizer() -> R<Box<dyn Synthesizer>> {
+    Ok(speech::open_synthesizer(&SpeakerConfig::default())?)
+}
+
+/// The wearer's voice: sentences (or pauses, as `"@SECONDS"`) synthesised by espeak-ng
+/// with a voice unlike waymark's own, at 16 kHz.
+fn wearer(parts: &[&str]) -> R<Pcm> {
+    let mut synth = speech::open_synthesizer(&SpeakerConfig {
+        voice: "en-us+m3".to_string(),
+        rate_wpm: 150,
+        ..SpeakerConfig::default()
+    })?;
+    let mut pcm = Pcm::silence(0.5, RATE_HZ);
+    for p in parts {
+        if let Some(s) = p.strip_prefix('@') {
+            pcm.append(&Pcm::silence(s.parse()?, RATE_HZ))?;
+        } else {
+            pcm.append(&synth.synthesize(p)?.to_16k()?)?;
+        }
+    }
+    Ok(pcm)
+}
+
+fn run(input: Pcm, dir: &Path) -> R<guide::GuideRun> {
+    let cfg = Config::default();
+    let args = GuideArgs {
+        out: dir.to_path_buf(),
+        ..GuideArgs::default()
+    };
+    let mut source = PcmSource::new(input)?;
+    let output = Output::Files {
+        synth: synthesizer()?,
+        dir: dir.to_path_buf(),
+    };
+    Ok(guide::run_loop(
+        &cfg,
+        &args,
+        &mut source,
+        recognizer()?,
+        output,
+    )?)
+}
+
+fn heard(run: &guide::GuideRun) -> Vec<(String, bool)> {
+    run.entries
+        .iter()
+        .filter_map(|e| match e {
+            Entry::Heard { heard, .. } => Some((heard.text.clone(), heard.rejected())),
+            _ => None,
+        })
+        .collect()
+}
+
+fn said(run: &guide::GuideRun) -> Vec<String> {
+    run.entries
+        .iter()
+        .filter_map(|e| match e {
+            Entry::Said { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn words(s: &str) -> String {
+    s.to_lowercase()
+        .chars()
+        .map(|c| {
+            if c.is_alphanumeric() || c == '\'' {
+                c
+            } else {
+                ' '
+            }
+        })
+        .collect::<String>()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+#[test]
+fn a_spoken_conversation_ends_in_arrival_and_every_prompt_is_recognised_back() -> R {
+    let dir = tempfile::tempdir()?;
+    let input = audio::wav::read_16k(&fixture("conversation-104.wav"))?;
+    let run = run(input, dir.path())?;
+    for e in &run.entries {
+        println!("{e}");
+    }
+    assert!(run.outcome.arrived, "no arrival");
+    assert_eq!(run.outcome.destination_id.as_deref(), Some("room-104"));
+    let h = heard(&run);
+    assert!(
+        h.iter()
+            .any(|(t, r)| !r && t == "take me to room one oh four"),
+        "{h:?}"
+    );
+    assert!(h.iter().any(|(t, r)| !r && t == "yes"), "{h:?}");
+    // Safety: no movement prompt was given from a stale pose.
+    for (t, p, fresh) in &run.outcome.prompts {
+        assert!(
+            !p.is_movement() || *fresh,
+            "movement prompt at {t:.1} s from a stale pose: {p:?}"
+        );
+    }
+    // The transcript and every prompt file are on disk.
+    let transcript = std::fs::read_to_string(dir.path().join("transcript.txt"))?;
+    assert!(transcript.contains("You have arrived"), "{transcript}");
+    assert!(dir.path().join("guide.png").exists());
+
+    // Closed loop: recognise each prompt WAV with a grammar of all the prompts said.
+    let mut sentences: Vec<String> = run.prompt_files.iter().map(|(_, s)| words(s)).collect();
+    sentences.sort();
+    sentences.dedup();
+    let grammar = Grammar::for_sentences(&sentences)?;
+    let mut rec = asr::open(&RecognizerConfig::default(), &grammar)?;
+    let mut wrong = Vec::new();
+    for (path, spoken) in &run.prompt_files {
+        let pcm = audio::wav::read_16k(path)?;
+        let back = rec.recognize(&pcm.samples)?;
+        if words(&back.text) != words(spoken) {
+            wrong.push(format!(
+                "{}: said {spoken:?}, heard {:?}",
+                path.display(),
+                back.text
+            ));
+        }
+    }
+    println!(
+        "{} prompt files, {} recognised back exactly",
+        run.prompt_files.len(),
+        run.prompt_files.len() - wrong.len()
+    );
+    assert!(wrong.is_empty(), "{wrong:#?}");
+    for l in &run.latencies {
+        println!(
+            "reply latency {:.0} ms (endpoint {:.0} + compute {:.1})",
+            l.total_ms(),
+            l.endpoint_ms,
+            l.compute_ms
+        );
+    }
+    assert!(!run.latencies.is_empty());
+    Ok(())
+}
+
+#[test]
+fn speech_outside_the_grammar_is_rejected_and_answered_calmly() -> R {
+    let dir = tempfile::tempdir()?;
+    let input = wearer(&[
+        "call my daughter",
+        "@2.5",
+        "take me to room one oh four",
+        "@3.5",
+        "yes",
+        "@2",
+    ])?;
+    let run = run(input, dir.path())?;
+    for e in &run.entries {
+        println!("{e}");
+    }
+    let h = heard(&run);
+    assert!(h.first().is_some_and(|(_, rejected)| *rejected), "{h:?}");
+    let s = said(&run);
+    assert!(s.iter().any(|t| t.contains("didn't catch that")), "{s:?}");
+    assert!(run.outcome.arrived);
+    Ok(())
+}
+
+#[test]
+fn yes_said_over_the_question_cuts_it_off_and_stop_cancels_guidance() -> R {
+    let dir = tempfile::tempdir()?;
+    // "yes" 0.7 s after the question starts (it lasts about 3 s).
+    let input = wearer(&[
+        "take me to room one oh four",
+        "@0.9",
+        "yes",
+        "@6",
+        "stop",
+        "@3",
+    ])?;
+    let cfg_max = 40.0;
+    let cfg = Config::default();
+    let args = GuideArgs {
+        out: dir.path().to_path_buf(),
+        max_time_s: cfg_max,
+        ..GuideArgs::default()
+    };
+    let mut source = PcmSource::new(input)?;
+    let output = Output::Files {
+        synth: synthesizer()?,
+        dir: dir.path().to_path_buf(),
+    };
+    let run = guide::run_loop(&cfg, &args, &mut source, recognizer()?, output)?;
+    for e in &run.entries {
+        println!("{e}");
+    }
+    let cuts: Vec<&Entry> = run
+        .entries
+        .iter()
+        .filter(|e| matches!(e, Entry::Cut { .. }))
+        .collect();
+    assert!(!cuts.is_empty(), "no barge-in");
+    let s = said(&run);
+    assert!(
+        s.iter().any(|t| t.to_lowercase().contains("cancel")),
+        "{s:?}"
+    );
+    assert!(!run.outcome.arrived);
+    Ok(())
+}
+
+#[test]
+fn a_file_that_is_not_a_wav_is_a_clear_error_and_writes_nothing() -> R {
+    let dir = tempfile::tempdir()?;
+    let junk = dir.path().join("junk.wav");
+    std::fs::write(&junk, b"RIFF....not really")?;
+    let out = dir.path().join("out");
+    let args = GuideArgs {
+        input: Some(junk.clone()),
+        out: out.clone(),
+        ..GuideArgs::default()
+    };
+    let err = guide::run(&Config::default(), &args)
+        .err()
+        .ok_or("junk accepted")?;
+    let msg = format!("{err:#}");
+    assert!(msg.contains("junk.wav"), "{msg}");
+    assert!(!out.exists(), "output written for a bad input");
+    Ok(())
+}
