@@ -33,11 +33,11 @@ fn synthesizer() -> R<Box<dyn Synthesizer>> {
 }
 
 /// The wearer's voice: sentences (or pauses, as `"@SECONDS"`) synthesised by espeak-ng
-/// with a voice unlike waymark's own, at 16 kHz.
+/// at 16 kHz, in the voice of `conversation-104.wav` (en-us, 160 words per minute).
 fn wearer(parts: &[&str]) -> R<Pcm> {
     let mut synth = speech::open_synthesizer(&SpeakerConfig {
-        voice: "en-us+m3".to_string(),
-        rate_wpm: 150,
+        voice: "en-us".to_string(),
+        rate_wpm: 160,
         ..SpeakerConfig::default()
     })?;
     let mut pcm = Pcm::silence(0.5, RATE_HZ);
@@ -140,7 +140,7 @@ fn a_spoken_conversation_ends_in_arrival_and_every_prompt_is_recognised_back() -
     let mut sentences: Vec<String> = run.prompt_files.iter().map(|(_, s)| words(s)).collect();
     sentences.sort();
     sentences.dedup();
-    let grammar = Grammar::for_sentences(&sentences)?;
+    let grammar = Grammar::for_sentences(&sentences);
     let mut rec = asr::open(&RecognizerConfig::default(), &grammar)?;
     let mut wrong = Vec::new();
     for (path, spoken) in &run.prompt_files {
@@ -195,17 +195,40 @@ fn speech_outside_the_grammar_is_rejected_and_answered_calmly() -> R {
     Ok(())
 }
 
+/// Pieces of the committed fixtures: `(file, from_s, to_s)`, or a pause.
+enum Piece {
+    Cut(&'static str, f64, f64),
+    Pause(f64),
+}
+
+fn from_fixtures(pieces: &[Piece]) -> R<Pcm> {
+    let mut pcm = Pcm::silence(0.3, RATE_HZ);
+    for p in pieces {
+        match p {
+            Piece::Cut(name, from, to) => {
+                let f = audio::wav::read_16k(&fixture(name))?;
+                let a = ((from * f64::from(RATE_HZ)) as usize).min(f.samples.len());
+                let b = ((to * f64::from(RATE_HZ)) as usize).min(f.samples.len());
+                pcm.append(&Pcm::new(f.samples[a..b].to_vec(), RATE_HZ))?;
+            }
+            Piece::Pause(s) => pcm.append(&Pcm::silence(*s, RATE_HZ))?,
+        }
+    }
+    Ok(pcm)
+}
+
 #[test]
-fn yes_said_over_the_question_cuts_it_off_and_stop_cancels_guidance() -> R {
+fn yes_said_over_the_question_cuts_it_off_and_cancel_ends_guidance() -> R {
     let dir = tempfile::tempdir()?;
-    // "yes" 0.7 s after the question starts (it lasts about 3 s).
-    let input = wearer(&[
-        "take me to room one oh four",
-        "@0.9",
-        "yes",
-        "@6",
-        "stop",
-        "@3",
+    // "take me to room one oh four", then "yes" 0.9 s into the question (which lasts
+    // about 3 s), then "cancel" while walking. The pieces are cut from the fixtures.
+    let input = from_fixtures(&[
+        Piece::Cut("conversation-104.wav", 0.0, 2.1),
+        Piece::Pause(0.9),
+        Piece::Cut("conversation-104.wav", 5.4, 6.6),
+        Piece::Pause(6.0),
+        Piece::Cut("en-us-190-cancel-pink.wav", 0.0, 10.0),
+        Piece::Pause(3.0),
     ])?;
     let cfg_max = 40.0;
     let cfg = Config::default();
