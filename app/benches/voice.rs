@@ -23,7 +23,7 @@ use waymark_voice::speech::{self, SpeakerConfig};
 fn bench(c: &mut Criterion) {
     let destinations = demo_building().destinations;
     let grammar = Grammar::for_dialog(&destinations);
-    let Ok(mut rec) = asr::open(&RecognizerConfig::default(), &grammar) else {
+    let Ok(rec) = asr::open(&RecognizerConfig::default(), &grammar) else {
         eprintln!("no recognizer");
         return;
     };
@@ -51,6 +51,9 @@ fn bench(c: &mut Criterion) {
     padded.extend_from_slice(&utterance.samples);
     padded.extend(std::iter::repeat_n(0, 4000));
 
+    // Set-up (streaming the utterance in) and the measured part (the endpoint on) both
+    // use the recognizer.
+    let rec = std::cell::RefCell::new(rec);
     let mut group = c.benchmark_group("voice");
     group
         .sample_size(20)
@@ -58,16 +61,17 @@ fn bench(c: &mut Criterion) {
     group.bench_function("reply_after_endpoint", |b| {
         b.iter_batched(
             || {
-                let _ = rec.begin();
+                let mut r = rec.borrow_mut();
+                let _ = r.begin();
                 for chunk in padded.chunks(160) {
-                    let _ = rec.feed(chunk);
+                    let _ = r.feed(chunk);
                 }
                 let mut dialog = Dialog::new(destinations.clone(), DialogConfig::default());
                 let _ = dialog.handle(Event::Start);
                 dialog
             },
             |mut dialog| {
-                let heard = rec.end().ok()?;
+                let heard = rec.borrow_mut().end().ok()?;
                 let actions = dialog.handle(Event::Heard {
                     text: heard.text,
                     confidence: heard.confidence,
@@ -84,7 +88,7 @@ fn bench(c: &mut Criterion) {
     });
     let seconds = padded.len() as f64 / 16_000.0;
     group.bench_function(format!("decode_whole_utterance_{seconds:.2}s"), |b| {
-        b.iter(|| rec.recognize(black_box(&padded)).ok())
+        b.iter(|| rec.borrow_mut().recognize(black_box(&padded)).ok())
     });
     group.finish();
 }

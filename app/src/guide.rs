@@ -186,11 +186,13 @@ impl std::fmt::Display for Entry {
                 text,
                 duration_s,
                 ..
-            } => write!(
-                f,
-                "[{t_s:7.2} s] said    : {text} ({}{duration_s:.1} s)",
-                file.as_ref().map(|n| format!("{n}, ")).unwrap_or_default()
-            ),
+            } => match file {
+                Some(name) => write!(
+                    f,
+                    "[{t_s:7.2} s] said    : {text} ({name}, {duration_s:.1} s)"
+                ),
+                None => write!(f, "[{t_s:7.2} s] said    : {text}"),
+            },
             Entry::Cut { t_s, text, reason } => {
                 write!(f, "[{t_s:7.2} s] cut off : {text} ({reason})")
             }
@@ -234,6 +236,17 @@ pub struct GuideRun {
 /// The step of the scripted loop: one endpointer frame, seconds.
 const STEP_S: f64 = 0.01;
 
+/// One endpointed, decoded utterance.
+struct Utterance {
+    heard: Heard,
+    /// When the endpoint was decided, seconds.
+    decided_s: f64,
+    /// Start and end of the speech, seconds.
+    speech_s: (f64, f64),
+    /// Wall time of the final decoding step, milliseconds.
+    decode_ms: f64,
+}
+
 /// The voice side of the loop, shared by the scripted and the live mode.
 struct Voice {
     endpointer: Endpointer,
@@ -275,7 +288,7 @@ impl Voice {
     }
 
     /// Feeds audio; returns accepted/rejected utterances with their timing.
-    fn listen(&mut self, samples: &[i16]) -> anyhow::Result<Vec<(Heard, f64, (f64, f64), f64)>> {
+    fn listen(&mut self, samples: &[i16]) -> anyhow::Result<Vec<Utterance>> {
         let mut out = Vec::new();
         for ev in self.endpointer.push(samples) {
             match ev {
@@ -303,7 +316,12 @@ impl Voice {
                     let t0 = Instant::now();
                     let heard = self.recognizer.end().context("the recognizer failed")?;
                     let decode_ms = t0.elapsed().as_secs_f64() * 1e3;
-                    out.push((heard, decided_s, (start_s, speech_end_s), decode_ms));
+                    out.push(Utterance {
+                        heard,
+                        decided_s,
+                        speech_s: (start_s, speech_end_s),
+                        decode_ms,
+                    });
                 }
             }
         }
@@ -414,7 +432,13 @@ pub fn run_loop(
         let Some(chunk) = source.read(step)? else {
             break;
         };
-        for (heard, decided_s, speech_s, decode_ms) in voice.listen(&chunk)? {
+        for Utterance {
+            heard,
+            decided_s,
+            speech_s,
+            decode_ms,
+        } in voice.listen(&chunk)?
+        {
             let t0 = Instant::now();
             voice.entries.push(Entry::Heard {
                 t_s: decided_s,
@@ -422,8 +446,12 @@ pub fn run_loop(
                 speech_s,
                 decode_ms,
             });
-            if !heard.rejected() && playing.is_some() && voice.queue.barge_in(sim.now_s()) {
-                if let Some(p) = playing.take() {
+            if !heard.rejected()
+                && playing.is_some()
+                && voice.queue.barge_in(sim.now_s())
+                && let Some(p) = playing.take()
+            {
+                {
                     if let Output::Live(speaker) = &mut output {
                         speaker.stop().context("cannot stop the speaker")?;
                     }

@@ -4,7 +4,6 @@
 use std::path::Path;
 
 #[path = "../tests/asr_common/mod.rs"]
-#[allow(dead_code)]
 mod asr_common;
 
 use waymark_voice::asr::grammar::Grammar;
