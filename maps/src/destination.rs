@@ -72,6 +72,28 @@ pub struct Destination {
 }
 
 impl Destination {
+    /// A place with a name, aliases and a category at `position`, and nothing else
+    /// (no approach point, pronunciation, description or marker): for tests and tools.
+    pub fn named(
+        id: &str,
+        name: &str,
+        aliases: &[&str],
+        category: Category,
+        position: Point2<f64>,
+    ) -> Self {
+        Self {
+            id: id.to_owned(),
+            name: name.to_owned(),
+            aliases: aliases.iter().map(|a| (*a).to_owned()).collect(),
+            category,
+            position,
+            approach: None,
+            pronunciation: None,
+            description: None,
+            nearest_marker: None,
+        }
+    }
+
     /// The point a route to this destination should end at.
     pub fn goal(&self) -> Point2<f64> {
         self.approach.unwrap_or(self.position)

@@ -447,17 +447,7 @@ mod tests {
     use waymark_maps::destination::Category;
 
     fn dest(id: &str, name: &str, aliases: &[&str], category: Category) -> Destination {
-        Destination {
-            id: id.into(),
-            name: name.into(),
-            aliases: aliases.iter().map(|a| a.to_string()).collect(),
-            category,
-            position: Point2::new(0.0, 0.0),
-            approach: None,
-            pronunciation: None,
-            description: None,
-            nearest_marker: None,
-        }
+        Destination::named(id, name, aliases, category, Point2::new(0.0, 0.0))
     }
 
     fn building() -> Vec<Destination> {

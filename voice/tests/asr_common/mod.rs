@@ -47,16 +47,8 @@ pub fn manifest() -> Vec<Fixture> {
 /// The destinations of `waymark_backends::sim::demo_building()` (names, aliases,
 /// categories), rebuilt here because `waymark-voice` cannot depend on the backends.
 pub fn demo_destinations() -> Vec<Destination> {
-    let d = |id: &str, name: &str, aliases: &[&str], category| Destination {
-        id: id.into(),
-        name: name.into(),
-        aliases: aliases.iter().map(|a| (*a).to_owned()).collect(),
-        category,
-        position: Point2::new(0.0, 0.0),
-        approach: None,
-        pronunciation: None,
-        description: None,
-        nearest_marker: None,
+    let d = |id: &str, name: &str, aliases: &[&str], category| {
+        Destination::named(id, name, aliases, category, Point2::new(0.0, 0.0))
     };
     let mut out: Vec<Destination> = (101..=110)
         .map(|n| {
