@@ -260,7 +260,7 @@ struct Voice {
 
 impl Voice {
     fn note_sim(&mut self, sim: &Simulation, from: usize) {
-        for line in &sim_transcript(sim)[from..] {
+        for line in &sim.transcript()[from..] {
             if line.speaker == Speaker::Note {
                 self.entries.push(Entry::Note {
                     t_s: line.t_s,
@@ -329,8 +329,14 @@ impl Voice {
     }
 }
 
-fn sim_transcript(sim: &Simulation) -> &[demo::Line] {
-    sim.transcript()
+/// The recognizer of `[voice.recognizer]`, restricted to the dialog's grammar for the
+/// demo building's destinations (both the scripted and the live mode).
+pub fn open_recognizer(cfg: &Config) -> anyhow::Result<Box<dyn Recognizer>> {
+    let grammar = waymark_voice::asr::grammar::Grammar::for_dialog(
+        &waymark_backends::sim::building::demo_building().destinations,
+    );
+    waymark_voice::asr::open(&cfg.voice.recognizer, &grammar)
+        .context("cannot start the speech recognizer")
 }
 
 /// Where the wearer's audio comes from, 16 kHz mono.
@@ -402,10 +408,12 @@ pub fn run_loop(
     recognizer: Box<dyn Recognizer>,
     mut output: Output,
 ) -> anyhow::Result<GuideRun> {
-    if let Output::Files { dir, .. } = &output {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create output folder {}", dir.display()))?;
-    }
+    let dir = match &output {
+        Output::Files { dir, .. } => dir.clone(),
+        Output::Live(_) => args.out.clone(),
+    };
+    std::fs::create_dir_all(&dir)
+        .with_context(|| format!("cannot create output folder {}", dir.display()))?;
     let mut sim = Simulation::new(cfg, &args.demo_args())?;
     let mut voice = Voice {
         endpointer: Endpointer::new(cfg.voice.vad.clone(), RATE_HZ),
@@ -470,7 +478,7 @@ pub fn run_loop(
         let actions = sim.tick();
         voice.execute(&mut sim, actions);
         voice.note_sim(&sim, seen_lines);
-        seen_lines = sim_transcript(&sim).len();
+        seen_lines = sim.transcript().len();
 
         // Playback.
         let now = sim.now_s();
@@ -560,12 +568,6 @@ pub fn run_loop(
         });
     }
     let (outcome, building, graph) = sim.finish();
-    let dir = match &output {
-        Output::Files { dir, .. } => dir.clone(),
-        Output::Live(_) => args.out.clone(),
-    };
-    std::fs::create_dir_all(&dir)
-        .with_context(|| format!("cannot create output folder {}", dir.display()))?;
     demo::save_picture(&dir.join("guide.png"), &outcome, &building, &graph)?;
     let transcript: String = voice.entries.iter().map(|e| format!("{e}\n")).collect();
     crate::plan::write_atomic(&dir.join("transcript.txt"), transcript.as_bytes())?;
@@ -592,11 +594,7 @@ pub fn run(cfg: &Config, args: &GuideArgs) -> anyhow::Result<()> {
                 );
             };
             let pcm = audio::wav::read_16k(input)?;
-            let grammar = waymark_voice::asr::grammar::Grammar::for_dialog(
-                &waymark_backends::sim::building::demo_building().destinations,
-            );
-            let recognizer = waymark_voice::asr::open(&cfg.voice.recognizer, &grammar)
-                .context("cannot start the speech recognizer")?;
+            let recognizer = open_recognizer(cfg)?;
             let synth = waymark_voice::speech::open_synthesizer(&cfg.voice.speaker)
                 .context("cannot start speech synthesis")?;
             let started = Instant::now();

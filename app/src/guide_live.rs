@@ -21,7 +21,6 @@ mod live {
     use std::time::{Duration, Instant};
 
     use anyhow::{Context, bail};
-    use waymark_voice::asr;
     use waymark_voice::audio::cpal::{
         Microphone, MicrophoneOptions, Playback, PlaybackOptions, PlaybackSpeaker,
     };
@@ -88,11 +87,7 @@ mod live {
                 Box::new(PlaybackSpeaker::new(synth, out))
             }
         };
-        let grammar = asr::grammar::Grammar::for_dialog(
-            &waymark_backends::sim::building::demo_building().destinations,
-        );
-        let recognizer = asr::open(&cfg.voice.recognizer, &grammar)
-            .context("cannot start the speech recognizer")?;
+        let recognizer = guide::open_recognizer(cfg)?;
         println!(
             "Listening on {} — say \"take me to room one oh four\" (Ctrl-C to stop).",
             mic.device_name()
