@@ -4,11 +4,14 @@
 //! (the simulated building, metres, novice verbosity). Degrees appear only here and in
 //! prompts; they are converted to radians once, when the file is read.
 //!
+//! A short example (every key of every section, with its default and meaning, is in
+//! `waymark config --print-default`, which is `default-config.toml` beside this file):
+//!
 //! ```toml
 //! [dialog]
-//! units = "metres"          # "metres", "feet" or "steps"
-//! step_length_m = 0.7       # for units = "steps"
+//! units = "metres"          # "metres", "feet", or { steps = { step_length_m = 0.7 } }
 //! verbosity = "novice"      # or "expert"
+//! stale_after_s = 0.5       # never more than 1 s: guidance on an older pose is refused
 //!
 //! [guidance]
 //! heading_tolerance_deg = 25
@@ -41,14 +44,19 @@
 //! candidate_clearance_m = 0.3
 //! target_clearance_m = 0.25
 //! ilp_time_limit_s = 10
+//!
+//! [map_store]               # `--map NAME`, `plan --store`
+//! backend = "dir"
+//! path = "/var/lib/waymark/maps"
 //! ```
 
 use std::path::Path;
 
 use anyhow::Context;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use waymark_backends::localizer::LocalizerConfig;
 use waymark_backends::sim::walker::WalkerConfig;
+use waymark_backends::store::StoreConfig;
 use waymark_maps::guidance::GuidanceConfig;
 use waymark_maps::placement::PlacementConfig;
 use waymark_maps::planner::PlannerConfig;
@@ -56,7 +64,7 @@ use waymark_maps::skeleton::SkeletonConfig;
 use waymark_voice::dialog::DialogConfig;
 
 /// Guidance tolerances as a person writes them (degrees).
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GuidanceSection {
     /// While walking, a heading error above this asks for a new turn.
@@ -106,7 +114,7 @@ impl GuidanceSection {
 }
 
 /// Speech in and out (`waymark guide`).
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct VoiceSection {
     /// The recognizer: `backend = "auto" | "pocketsphinx" | "vosk" | "text"`, models.
@@ -122,7 +130,7 @@ pub struct VoiceSection {
 }
 
 /// Audio devices (`--voice mic`, feature `cpal`).
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AudioSection {
     /// The microphone: a cpal device id or name (`alsa:default`, `voicetest`); none = the
@@ -136,7 +144,7 @@ pub struct AudioSection {
 }
 
 /// The whole configuration.
-#[derive(Clone, Debug, Default, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     /// The dialog: units, verbosity, time limits.
@@ -156,6 +164,44 @@ pub struct Config {
     pub placement: PlacementConfig,
     /// Speech in and out.
     pub voice: VoiceSection,
+    /// Where bundles are found by name (`--map NAME`) and saved (`plan --store`).
+    #[serde(default = "default_map_store")]
+    pub map_store: StoreConfig,
+}
+
+/// The default map store: the `dir` store in `$XDG_DATA_HOME/waymark/maps` (else
+/// `~/.local/share/waymark/maps`, else `./waymark-maps`).
+pub fn default_map_store() -> StoreConfig {
+    let base = std::env::var_os("XDG_DATA_HOME")
+        .filter(|v| !v.is_empty())
+        .map(std::path::PathBuf::from)
+        .or_else(|| {
+            std::env::var_os("HOME")
+                .filter(|v| !v.is_empty())
+                .map(|h| std::path::PathBuf::from(h).join(".local/share"))
+        });
+    StoreConfig::Dir {
+        path: match base {
+            Some(b) => b.join("waymark/maps"),
+            None => std::path::PathBuf::from("waymark-maps"),
+        },
+    }
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            dialog: DialogConfig::default(),
+            guidance: GuidanceSection::default(),
+            skeleton: SkeletonConfig::default(),
+            planner: PlannerConfig::default(),
+            walker: WalkerConfig::default(),
+            localizer: LocalizerConfig::default(),
+            placement: PlacementConfig::default(),
+            voice: VoiceSection::default(),
+            map_store: default_map_store(),
+        }
+    }
 }
 
 impl Config {
@@ -169,10 +215,13 @@ impl Config {
         Self::parse(&text).with_context(|| format!("invalid configuration {}", path.display()))
     }
 
-    /// Parses TOML text.
+    /// Parses TOML text, and refuses settings that would endanger the wearer
+    /// ([`DialogConfig::check_safety`]).
     pub fn parse(text: &str) -> anyhow::Result<Config> {
         let cfg: Config = toml::from_str(text)?;
-        Ok(cfg.finish())
+        let cfg = cfg.finish();
+        cfg.dialog.check_safety()?;
+        Ok(cfg)
     }
 
     /// Applies the sections that feed into others (guidance into the dialog).
@@ -180,6 +229,45 @@ impl Config {
         self.dialog.guidance = self.guidance.to_config();
         self
     }
+}
+
+/// The annotated default configuration: every section and key, its default and its
+/// meaning. `{map_store_path}` stands for the default map store's directory.
+const DEFAULT_TEMPLATE: &str = include_str!("default-config.toml");
+
+/// The complete default configuration file, annotated ([`DEFAULT_TEMPLATE`] with this
+/// machine's default map store directory).
+pub fn default_file() -> String {
+    let path = match default_map_store() {
+        StoreConfig::Dir { path } => path.display().to_string(),
+        StoreConfig::Http { url } => url,
+    };
+    DEFAULT_TEMPLATE.replace("{map_store_path}", &toml_string_body(&path))
+}
+
+/// `s` escaped for the inside of a TOML basic string.
+fn toml_string_body(s: &str) -> String {
+    s.replace('\\', "\\\\").replace('"', "\\\"")
+}
+
+/// Arguments of `waymark config`.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct ConfigArgs {
+    /// Print a complete configuration file with every key, its default and its meaning.
+    #[arg(long)]
+    pub print_default: bool,
+}
+
+/// Runs `waymark config`: prints the annotated defaults, or the settings in effect (the
+/// file, when one was given, has been read and checked by then).
+pub fn run(cfg: &Config, args: &ConfigArgs) -> anyhow::Result<()> {
+    if args.print_default {
+        print!("{}", default_file());
+        return Ok(());
+    }
+    let text = toml::to_string(cfg).context("cannot print the configuration")?;
+    println!("# the settings in effect (the file is valid)\n{text}");
+    Ok(())
 }
 
 /// The current time as RFC 3339 UTC (`2026-12-12T09:43:00Z`), without a date crate.
@@ -227,6 +315,131 @@ mod tests {
             format!("{err:#}").contains("heading_tolerence_deg"),
             "{err:#}"
         );
+    }
+
+    #[test]
+    fn safety_limits_are_refused_with_the_reason() {
+        let err = Config::parse("[dialog]\nstale_after_s = 2.0\n").unwrap_err();
+        let msg = format!("{err:#}");
+        assert!(
+            msg.contains("stale_after_s = 2 is refused") && msg.contains("at most 1 s"),
+            "{msg}"
+        );
+        // Degrees in the file, checked in degrees.
+        let err = Config::parse("[guidance]\nheading_tolerance_deg = 60\n").unwrap_err();
+        assert!(
+            format!("{err:#}").contains("heading_tolerance_deg = 60"),
+            "{err:#}"
+        );
+        Config::parse("[dialog]\nstale_after_s = 1.0\n").unwrap();
+    }
+
+    /// Every `key = value` path of a TOML table, `section.sub.key`.
+    fn leaf_keys(v: &toml::Value, prefix: &str, out: &mut std::collections::BTreeSet<String>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let path = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    if v.is_table() {
+                        leaf_keys(v, &path, out);
+                    } else {
+                        out.insert(path);
+                    }
+                }
+            }
+            _ => {
+                out.insert(prefix.to_owned());
+            }
+        }
+    }
+
+    /// The template with its commented-out optional keys (`# key = value` right after a
+    /// comment) uncommented.
+    fn with_optional_keys(text: &str) -> String {
+        text.lines()
+            .map(|l| match l.strip_prefix("# ") {
+                Some(rest)
+                    if rest.split_once(" = ").is_some_and(|(k, _)| {
+                        !k.is_empty() && k.chars().all(|c| c.is_ascii_lowercase() || c == '_')
+                    }) =>
+                {
+                    rest.to_owned()
+                }
+                _ => l.to_owned(),
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    #[test]
+    fn the_printed_default_parses_back_to_the_defaults() {
+        let text = default_file();
+        let parsed = Config::parse(&text).unwrap_or_else(|e| panic!("{e:#}"));
+        assert_eq!(
+            toml::to_string(&parsed).unwrap(),
+            toml::to_string(&Config::default()).unwrap()
+        );
+    }
+
+    #[test]
+    fn the_printed_default_has_every_key_each_with_its_meaning() {
+        let text = default_file();
+        let mut printed = std::collections::BTreeSet::new();
+        leaf_keys(&toml::from_str(&text).unwrap(), "", &mut printed);
+        let mut defaults = std::collections::BTreeSet::new();
+        leaf_keys(
+            &toml::Value::try_from(Config::default()).unwrap(),
+            "",
+            &mut defaults,
+        );
+        assert_eq!(printed, defaults, "keys printed vs keys the defaults have");
+        // The optional keys shown commented out are real keys (unknown ones are errors).
+        let all = with_optional_keys(&text);
+        assert_ne!(all, text, "no optional keys found");
+        Config::parse(&all).unwrap_or_else(|e| panic!("{e:#}"));
+        // Every key line follows a comment that says what it means.
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            let key_line = !l.starts_with('#') && !l.starts_with('[') && l.contains(" = ");
+            if key_line {
+                assert!(
+                    i > 0 && lines[i - 1].starts_with('#'),
+                    "`{l}` has no comment above it"
+                );
+            }
+        }
+    }
+
+    /// The ```toml blocks of a document.
+    fn toml_blocks(doc: &str, line_prefix: &str) -> Vec<String> {
+        let mut blocks = Vec::new();
+        let mut current: Option<Vec<String>> = None;
+        for l in doc.lines() {
+            let l = l.strip_prefix(line_prefix).unwrap_or(l);
+            let l = l.strip_prefix(' ').unwrap_or(l);
+            match (&mut current, l.trim()) {
+                (None, "```toml") => current = Some(Vec::new()),
+                (Some(_), "```") => blocks.extend(current.take().map(|b| b.join("\n"))),
+                (Some(b), _) => b.push(l.to_owned()),
+                _ => {}
+            }
+        }
+        blocks
+    }
+
+    #[test]
+    fn the_documented_examples_parse() {
+        let module = toml_blocks(include_str!("config.rs"), "//!");
+        assert_eq!(module.len(), 1, "the module docs have one example");
+        let readme = toml_blocks(include_str!("../../README.md"), "");
+        assert!(!readme.is_empty(), "the README has a configuration example");
+        for (i, b) in module.iter().chain(&readme).enumerate() {
+            Config::parse(b).unwrap_or_else(|e| panic!("example {i} does not parse: {e:#}\n{b}"));
+        }
     }
 
     #[test]

@@ -22,8 +22,8 @@ use waymark_maps::grid::{FREE, OccupancyGrid};
 use waymark_maps::pose::{Pose2, heading, pose2, position};
 use waymark_maps::ros;
 
-use crate::plan::write_atomic;
-use crate::render::{Canvas, Rgb, colour};
+use crate::files::write_atomic;
+use waymark_pipeline::render::{Canvas, Rgb, colour};
 
 /// Arguments of `waymark eval`.
 #[derive(Args, Debug, Clone)]
@@ -243,7 +243,7 @@ pub fn overlay_png(
     let width = canvas.route_width() * 0.5;
     canvas.polyline(&true_track, width, colour::ROUTE);
     canvas.polyline(&est_track, width, colour::TRACK);
-    canvas.encode_png()
+    Ok(canvas.encode_png()?)
 }
 
 fn cm(m: f64) -> String {

@@ -1,7 +1,7 @@
 //! `waymark guide --voice mic`: the microphone and the loudspeaker, live (feature `cpal`).
 //!
-//! The same loop as the scripted mode ([`crate::guide::run_loop`]); only the source (a
-//! cpal capture stream resampled to 16 kHz mono) and the output (a live
+//! The same loop as the scripted mode ([`crate::guide::walk_with_audio`]); only the
+//! source (a cpal capture stream resampled to 16 kHz mono) and the output (a live
 //! [`Speaker`](waymark_voice::speech::Speaker)) differ. The loop's clock is the audio
 //! stream's, which a real microphone delivers in real time.
 //!
@@ -20,16 +20,18 @@ mod live {
     use std::io::Write as _;
     use std::time::{Duration, Instant};
 
-    use anyhow::{Context, bail};
+    use anyhow::Context;
     use waymark_voice::audio::cpal::{
         Microphone, MicrophoneOptions, Playback, PlaybackOptions, PlaybackSpeaker,
     };
     use waymark_voice::speech::{self, Speaker, SpeechBackend};
 
-    use crate::config::Config;
-    use crate::guide::{self, GuideArgs, Output, Source};
+    use waymark_pipeline::drive::{AudioSource, SpeakerMouth};
 
-    /// A cpal microphone as a [`Source`]: blocks until `n` samples have arrived.
+    use crate::config::Config;
+    use crate::guide::{self, GuideArgs};
+
+    /// A cpal microphone as an [`AudioSource`]: blocks until `n` samples have arrived.
     struct MicSource {
         mic: Microphone,
         buffer: Vec<i16>,
@@ -37,8 +39,11 @@ mod live {
         silent_limit: Duration,
     }
 
-    impl Source for MicSource {
-        fn read(&mut self, n: usize) -> anyhow::Result<Option<Vec<i16>>> {
+    impl AudioSource for MicSource {
+        fn read(
+            &mut self,
+            n: usize,
+        ) -> Result<Option<Vec<i16>>, Box<dyn std::error::Error + Send + Sync>> {
             let mut waited = Instant::now();
             while self.buffer.len() < n {
                 match self.mic.recv_timeout(Duration::from_millis(200))? {
@@ -46,12 +51,15 @@ mod live {
                         self.buffer.extend_from_slice(&chunk);
                         waited = Instant::now();
                     }
-                    None if waited.elapsed() > self.silent_limit => bail!(
-                        "the microphone {} delivered no audio for {:.0} s; is it unplugged \
-                         or used by another program?",
-                        self.mic.device_name(),
-                        self.silent_limit.as_secs_f64()
-                    ),
+                    None if waited.elapsed() > self.silent_limit => {
+                        return Err(format!(
+                            "the microphone {} delivered no audio for {:.0} s; is it unplugged \
+                             or used by another program?",
+                            self.mic.device_name(),
+                            self.silent_limit.as_secs_f64()
+                        )
+                        .into());
+                    }
                     None => {}
                 }
             }
@@ -87,30 +95,43 @@ mod live {
                 Box::new(PlaybackSpeaker::new(synth, out))
             }
         };
-        let recognizer = guide::open_recognizer(cfg)?;
+        let site = args.site.load(cfg)?;
+        let recognizer = guide::open_recognizer(cfg, &site.bundle.destinations)?;
+        let example = site
+            .bundle
+            .destinations
+            .first()
+            .map_or("room one oh four".to_string(), |d| {
+                waymark_voice::numbers::speakable(&d.name).to_lowercase()
+            });
         println!(
-            "Listening on {} — say \"take me to room one oh four\" (Ctrl-C to stop).",
+            "Listening on {} — say \"take me to {example}\" (Ctrl-C to stop).",
             mic.device_name()
         );
-        let mut source = MicSource {
+        let source = MicSource {
             mic,
             buffer: Vec::new(),
             silent_limit: Duration::from_secs(5),
         };
-        let r = guide::run_loop(cfg, args, &mut source, recognizer, Output::Live(speaker))?;
+        let mut mouth = SpeakerMouth(speaker);
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
+        let walk =
+            guide::walk_with_audio(cfg, args, Box::new(source), Some(recognizer), &mut mouth)?;
+        crate::demo::write_walk(&args.out, "guide.png", &walk)?;
         let mut stdout = std::io::stdout().lock();
-        for e in &r.entries {
+        for e in &walk.journey.entries {
             writeln!(stdout, "{e}")?;
         }
         writeln!(
             stdout,
             "{} after {:.1} s; transcript in {}",
-            if r.outcome.arrived {
+            if walk.journey.arrived {
                 "arrived"
             } else {
                 "ended"
             },
-            r.outcome.duration_s,
+            walk.journey.duration_s,
             args.out.join("transcript.txt").display()
         )?;
         Ok(())

@@ -1,19 +1,19 @@
 //! The `waymark` application: the wiring of maps, voice and backends into commands.
 //!
 //! `main.rs` is the command line; this library holds the commands so that end-to-end
-//! tests can run them (`waymark::demo::simulate`).
+//! tests can run them (`waymark::demo::simulate`). The commands are thin front-ends: the
+//! two pipelines (prepare a building, guide a person) are `waymark-pipeline`.
 
 pub mod config;
 pub mod demo;
 #[cfg(feature = "opencv")]
 pub mod detect_cmd;
 pub mod eval_cmd;
-pub mod font;
+pub mod files;
 pub mod guide;
 pub mod guide_live;
 pub mod map_cmd;
 pub mod map_sim;
-pub mod place;
 pub mod plan;
-pub mod render;
+pub mod site;
 pub mod sweep;

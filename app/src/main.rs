@@ -98,6 +98,15 @@ enum Command {
     /// marker with --json (`id`, `corners` in pixels, `rvec`, `tvec` in metres in the
     /// camera frame), else a short table. Needs a build with `--features opencv`.
     Detect(detect_cmd::DetectArgs),
+
+    /// The configuration file: check it, or print every key with its default.
+    ///
+    /// Without options, reads the file given with --config (or $WAYMARK_CONFIG), checks
+    /// it (unknown keys, values that would endanger the wearer) and prints the settings
+    /// in effect. --print-default prints a complete configuration file: every section
+    /// and key with its default value and what it means (it parses back to the
+    /// defaults).
+    Config(config::ConfigArgs),
 }
 
 fn main() -> ExitCode {
@@ -111,6 +120,7 @@ fn main() -> ExitCode {
         Command::Map(args) => map_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),
         Command::Detect(args) => detect_cmd::run(&args),
+        Command::Config(args) => config::run(&cfg, &args),
     });
     match result {
         Ok(()) => ExitCode::SUCCESS,

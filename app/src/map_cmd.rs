@@ -25,9 +25,9 @@ use waymark_maps::mapping::{Integration, Mapper, MappingConfig, MappingStats};
 use waymark_maps::ros;
 use waymark_maps::scan::Scan2;
 
+use crate::files::write_atomic;
 use crate::map_sim::{self, SimSite};
-use crate::plan::write_atomic;
-use crate::render::Canvas;
+use waymark_pipeline::render::Canvas;
 
 /// Arguments of `waymark map`.
 #[derive(Args, Debug, Clone)]

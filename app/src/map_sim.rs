@@ -56,8 +56,8 @@ use waymark_maps::survey::synthetic::{DriftStats, marker_errors};
 use waymark_maps::survey::{self, SurveyConfig, SurveyResult, cuboid_floor_pose, pose_at};
 
 use crate::eval_cmd::{TrajectoryEval, overlay_png};
-use crate::plan::write_atomic;
-use crate::render::Canvas;
+use crate::files::write_atomic;
+use waymark_pipeline::render::Canvas;
 
 /// The simulated sites.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

@@ -1,8 +1,11 @@
-//! `waymark plan MAP.yaml` (or `--demo`): a ROS map in; clearance, skeleton, path graph,
-//! marker placement (the paper's algorithm, ours and the lower bound), faces,
-//! association and hand-over audit out — the bundle, the installer's placement sheet,
-//! printable faces and pictures — with a summary of what was found and how long each
-//! stage took.
+//! `waymark plan MAP.yaml [--destinations FILE]` (or `--demo`): the front-end of the
+//! preparation pipeline ([`waymark_pipeline::prepare`]).
+//!
+//! It reads the map (and the destinations), runs the pipeline with a progress bar, then
+//! writes what came out into `--out`: the bundle (`NAME.waymark.json`, through the `dir`
+//! map store), `graph.json`, `plan.png`, `coverage.png`, the placement sheet
+//! (`placement.csv`, `placement.json`), printable faces (`markers-NN.svg`) and
+//! `summary.txt`; with `--store`, the bundle also goes into the configured map store.
 //!
 //! Everything is computed before anything is written: on bad input (a map with no free
 //! cells, a range shorter than one cell, a problem too large for memory) the command
@@ -12,22 +15,21 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use waymark_backends::sim::building::demo_building;
 use waymark_backends::store::MapStore;
 use waymark_backends::store::dir::DirStore;
-use waymark_maps::bundle::{FORMAT_VERSION, MapBundle, PlacementRecord, Provenance};
 use waymark_maps::destination::Destination;
-use waymark_maps::edt::ClearanceMap;
-use waymark_maps::graph::PathGraph;
 use waymark_maps::grid::OccupancyGrid;
-use waymark_maps::markers::MarkerDb;
-use waymark_maps::placement::{PlacementConfig, coverage};
-use waymark_maps::{edt, ros, skeleton};
+use waymark_maps::placement::association::MarkerMatch;
+use waymark_maps::placement::{Algorithm, PlacementConfig, tracking_range_m};
+use waymark_maps::ros;
+use waymark_pipeline::prepare::{
+    self, MarkerSettings, PrepareConfig, PrepareInput, PreparedBuilding, place,
+};
 
 use crate::config::Config;
-use crate::place::{self, MarkerArgs, MarkerPlan, PlacementRun};
-use crate::render::Canvas;
+use crate::files::{Bar, write_atomic};
 
 /// Arguments of `waymark plan`.
 #[derive(Args, Debug, Clone, Default)]
@@ -42,12 +44,121 @@ pub struct PlanArgs {
     /// Where to write the outputs. Default: `./plan-NAME` after the map.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also save the bundle into the configured map store (`[map_store]`), under its
+    /// name, so that `waymark demo --map NAME` and `waymark guide --map NAME` find it.
+    #[arg(long)]
+    pub store: bool,
     /// Do not show a progress bar.
     #[arg(long)]
     pub quiet: bool,
     /// Marker placement.
     #[command(flatten)]
     pub markers: MarkerArgs,
+}
+
+/// The marker options shared by `waymark plan` and `waymark sweep`.
+#[derive(Args, Debug, Clone)]
+pub struct MarkerArgs {
+    /// Place markers (on by default; `--no-markers` computes the path graph only).
+    #[arg(long = "no-markers", action = clap::ArgAction::SetFalse)]
+    pub markers: bool,
+    /// Side of the printed markers: `20cm`, `200mm`, `0.2m` or `0.2` (metres). The
+    /// tracking range follows the paper's measurements, linear in size (10/20/30/40 cm
+    /// → 2.1/4.25/6.3/8.5 m). Default: 20 cm.
+    #[arg(long, value_parser = parse_marker_size_m, conflicts_with = "range")]
+    pub marker_size: Option<f64>,
+    /// The markers' tracking range in metres, instead of --marker-size.
+    #[arg(long, value_parser = parse_range_m)]
+    pub range: Option<f64>,
+    /// Which placement goes into the bundle, the sheet and the pictures (the summary
+    /// always shows both, and the lower bound).
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::Better)]
+    pub algorithm: AlgorithmArg,
+}
+
+impl Default for MarkerArgs {
+    fn default() -> Self {
+        Self {
+            markers: true,
+            marker_size: None,
+            range: None,
+            algorithm: AlgorithmArg::Better,
+        }
+    }
+}
+
+impl MarkerArgs {
+    /// `(range_m, marker_size_m)`: from --range, else --marker-size, else the
+    /// configured range (default: a 20 cm marker's 4.25 m).
+    pub fn range_and_size(&self, configured_range_m: f64) -> (f64, f64) {
+        match (self.range, self.marker_size) {
+            (Some(r), _) => (r, r / tracking_range_m(1.0)),
+            (None, Some(s)) => (tracking_range_m(s), s),
+            (None, None) => (
+                configured_range_m,
+                configured_range_m / tracking_range_m(1.0),
+            ),
+        }
+    }
+}
+
+/// `--algorithm` on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum AlgorithmArg {
+    /// Ours: greedy set cover on a denser candidate set, pruning and local search.
+    Better,
+    /// The paper's Algorithms 1–3.
+    Paper,
+}
+
+impl AlgorithmArg {
+    /// The library's name for it.
+    pub fn algorithm(self) -> Algorithm {
+        match self {
+            AlgorithmArg::Better => Algorithm::Better,
+            AlgorithmArg::Paper => Algorithm::Paper,
+        }
+    }
+}
+
+/// Parses a marker side: `20cm`, `200mm`, `0.2m` or a bare number of metres.
+pub fn parse_marker_size_m(text: &str) -> Result<f64, String> {
+    let t = text.trim().to_ascii_lowercase();
+    let (number, scale) = if let Some(n) = t.strip_suffix("mm") {
+        (n, 1e-3)
+    } else if let Some(n) = t.strip_suffix("cm") {
+        (n, 1e-2)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 1.0)
+    } else {
+        (t.as_str(), 1.0)
+    };
+    let v: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a length; write e.g. 20cm, 200mm or 0.2m"))?;
+    let m = v * scale;
+    if !(m.is_finite() && m > 0.0) {
+        return Err(format!("marker size `{text}` must be a positive length"));
+    }
+    if m > 2.0 {
+        return Err(format!(
+            "a marker of {m} m is implausible; did you mean {v}cm? (a bare number is metres)"
+        ));
+    }
+    Ok(m)
+}
+
+/// Parses a tracking range in metres (a positive number, `m` suffix allowed).
+pub fn parse_range_m(text: &str) -> Result<f64, String> {
+    let t = text.trim();
+    let t = t.strip_suffix('m').unwrap_or(t).trim();
+    match t.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "range `{text}` must be a positive number of metres"
+        )),
+    }
 }
 
 /// A map to work on: from a file or the demo building.
@@ -60,7 +171,7 @@ pub struct MapSource {
     pub source: String,
     /// The grid.
     pub grid: OccupancyGrid,
-    /// Its destinations (only the demo building has some).
+    /// Its destinations (the demo building's; a map file's come from --destinations).
     pub destinations: Vec<Destination>,
 }
 
@@ -110,245 +221,112 @@ pub fn map_name(map: &Path) -> String {
     sanitize(&name)
 }
 
-/// A progress bar of `len` steps, or a hidden one.
-pub fn progress_bar(len: u64, quiet: bool) -> indicatif::ProgressBar {
-    if quiet {
-        return indicatif::ProgressBar::hidden();
-    }
-    let pb = indicatif::ProgressBar::new(len);
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} [{pos}/{len}] {msg} ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
-    );
-    pb.enable_steady_tick(Duration::from_millis(120));
-    pb
-}
-
-/// What `plan` computed, for the summary and for tests.
-pub struct PlanSummary {
-    /// The map that was read.
-    pub grid: OccupancyGrid,
-    /// Its clearance map.
-    pub clearance: ClearanceMap,
-    /// The path graph.
-    pub graph: PathGraph,
-    /// The marker placement and what was made from it (absent with `--no-markers`).
-    pub markers: Option<(PlacementRun, MarkerPlan)>,
-    /// Wall time per stage.
-    pub timings: Vec<(&'static str, Duration)>,
-}
-
-/// Computes clearance, skeleton and graph of a grid, timing each stage.
-pub fn prepare(
-    grid: OccupancyGrid,
-    cfg: &Config,
-    progress: &indicatif::ProgressBar,
-) -> PlanSummary {
-    let mut timings = Vec::new();
-    progress.set_message("distance transform");
-    let t = Instant::now();
-    let clearance = edt::clearance_map(&grid);
-    timings.push(("clearance (EDT)", t.elapsed()));
-    progress.inc(1);
-
-    progress.set_message("skeleton");
-    let t = Instant::now();
-    let mask = skeleton::skeletonize(&grid, &clearance, &cfg.skeleton);
-    timings.push(("skeleton", t.elapsed()));
-    progress.inc(1);
-
-    progress.set_message("path graph");
-    let t = Instant::now();
-    let graph = skeleton::build_graph(&grid, &clearance, &mask, &cfg.skeleton);
-    timings.push(("graph", t.elapsed()));
-    progress.inc(1);
-    PlanSummary {
-        grid,
-        clearance,
-        graph,
-        markers: None,
-        timings,
-    }
-}
-
-/// The placement settings of a run: the configured ones with the range of the
-/// command line.
-pub fn placement_config(cfg: &Config, args: &MarkerArgs) -> (PlacementConfig, f64) {
+/// The preparation settings of a run: the configuration with the command line's range,
+/// marker size and algorithm.
+pub fn prepare_config(cfg: &Config, args: &MarkerArgs) -> PrepareConfig {
     let (range_m, marker_size_m) = args.range_and_size(cfg.placement.range_m);
-    (
-        PlacementConfig {
-            range_m,
-            ..cfg.placement
-        },
-        marker_size_m,
-    )
+    PrepareConfig {
+        skeleton: cfg.skeleton.clone(),
+        markers: args.markers.then(|| MarkerSettings {
+            placement: PlacementConfig {
+                range_m,
+                ..cfg.placement
+            },
+            marker_size_m,
+            algorithm: args.algorithm.algorithm(),
+        }),
+        created_at: crate::config::now_rfc3339(),
+        tool_version: format!("waymark {}", env!("CARGO_PKG_VERSION")),
+    }
 }
 
 /// Runs `waymark plan`.
 pub fn run(cfg: &Config, args: &PlanArgs) -> anyhow::Result<()> {
-    let (summary, out, name, source) = compute(cfg, args)?;
+    let (mut prepared, out) = compute(cfg, args)?;
     let t = Instant::now();
-    let mut summary = summary;
-    write_outputs(&summary, &name, &source, &out)?;
-    summary.timings.push(("write outputs", t.elapsed()));
-    let text = summary_text(&summary, &out);
+    write_outputs(&prepared, &out)?;
+    if args.store {
+        let store = cfg.map_store.open().context("cannot open the map store")?;
+        store
+            .save(&prepared.name, &prepared.bundle)
+            .with_context(|| format!("cannot save {} in the map store", prepared.name))?;
+    }
+    prepared.timings.push(("write outputs", t.elapsed()));
+    let text = summary_text(&prepared, &out);
     print!("{text}");
     write_atomic(&out.join("summary.txt"), text.as_bytes())?;
     Ok(())
 }
 
-/// Everything `plan` computes, before anything is written: the summary, the output
-/// folder, the bundle name and the map source.
-pub fn compute(
-    cfg: &Config,
-    args: &PlanArgs,
-) -> anyhow::Result<(PlanSummary, PathBuf, String, MapSource)> {
+/// Everything `plan` computes, before anything is written: the prepared building and
+/// the output folder.
+pub fn compute(cfg: &Config, args: &PlanArgs) -> anyhow::Result<(PreparedBuilding, PathBuf)> {
     let map = if args.demo { None } else { args.map.as_deref() };
     if !args.demo && map.is_none() {
         anyhow::bail!("give a map (MAP.yaml) or --demo");
     }
-    let steps = if args.markers.markers { 12 } else { 5 };
-    let progress = progress_bar(steps, args.quiet);
-
-    progress.set_message("reading map");
+    let mut bar = Bar::new(args.quiet);
+    bar.message("reading map");
     let t = Instant::now();
     let source = load_source(map)?;
     let load_time = t.elapsed();
-    progress.inc(1);
     let out = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("plan-{}", source.name)));
-
-    let (pcfg, marker_size_m) = placement_config(cfg, &args.markers);
-    if args.markers.markers {
-        // Fail before the long stages on a range the grid cannot resolve.
-        coverage::range_cells_sq(pcfg.range_m, source.grid.resolution)
-            .with_context(|| format!("cannot place markers on {}", source.label))?;
-    }
-
-    let mut summary = prepare(source.grid.clone(), cfg, &progress);
-    summary.timings.insert(0, ("read map", load_time));
-
-    if args.markers.markers {
-        let run = place::place_markers(&summary.grid, &summary.clearance, &pcfg, &progress)
-            .with_context(|| format!("cannot place markers on {}", source.label))?;
-        summary.timings.extend(run.timings.iter().copied());
-        let chosen = run.placement(args.markers.algorithm.algorithm());
-        let plan = place::marker_plan(
-            &summary.grid,
-            &summary.clearance,
-            &summary.graph,
-            &source.destinations,
-            chosen,
-            &pcfg,
-            marker_size_m,
-            &progress,
-        )
-        .with_context(|| format!("cannot prepare the markers of {}", source.label))?;
-        summary.timings.extend(plan.timings.iter().copied());
-        summary.markers = Some((run, plan));
-    }
-    progress.inc(1);
-    progress.finish_and_clear();
-    let name = source.name.clone();
-    Ok((summary, out, name, source))
+    let label = source.label.clone();
+    let input = PrepareInput {
+        name: source.name,
+        label: source.label,
+        source: source.source,
+        grid: source.grid,
+        destinations: source.destinations,
+    };
+    let mut prepared = prepare::prepare(input, &prepare_config(cfg, &args.markers), &mut bar)
+        .with_context(|| format!("cannot prepare {label}"))?;
+    bar.finish();
+    prepared.timings.insert(0, ("read map", load_time));
+    Ok((prepared, out))
 }
 
 /// Writes every output of `plan` into `out` (created here, after the computation).
-pub fn write_outputs(
-    s: &PlanSummary,
-    name: &str,
-    source: &MapSource,
-    out: &Path,
-) -> anyhow::Result<()> {
+pub fn write_outputs(p: &PreparedBuilding, out: &Path) -> anyhow::Result<()> {
     // Encode everything first, then create the folder and write.
     let graph_json =
-        serde_json::to_vec_pretty(&s.graph).context("cannot serialise the path graph")?;
-    let mut canvas = Canvas::of_grid(&s.grid, 1200);
-    canvas.graph(&s.graph);
-    if let Some((_, plan)) = &s.markers {
-        place::draw_markers(&mut canvas, &plan.db);
-    }
-    let plan_png = canvas.encode_png()?;
-
+        serde_json::to_vec_pretty(&p.bundle.graph).context("cannot serialise the path graph")?;
     let mut files: Vec<(String, Vec<u8>)> = vec![
         ("graph.json".to_string(), graph_json),
-        ("plan.png".to_string(), plan_png),
+        ("plan.png".to_string(), p.pictures.plan.encode_png()?),
     ];
-    let (markers, destinations, placement, note) = match &s.markers {
-        Some((run, plan)) => {
-            let chosen = run.placement(plan.algorithm).clone();
-            files.push((
-                "placement.csv".to_string(),
-                plan.sheet.to_csv().into_bytes(),
-            ));
-            let json = plan
-                .sheet
-                .to_json()
-                .context("cannot serialise the placement sheet")?;
-            files.push(("placement.json".to_string(), json.into_bytes()));
-            let coverage = place::coverage_picture(&s.grid, &run.problem, &plan.db);
-            files.push(("coverage.png".to_string(), coverage.encode_png()?));
-            for (i, page) in plan.pages.iter().enumerate() {
-                files.push((
-                    format!("markers-{:02}.svg", i + 1),
-                    page.clone().into_bytes(),
-                ));
-            }
-            let record = PlacementRecord::new(chosen, plan.association.clone(), plan.audit.clone());
-            (
-                plan.db.clone(),
-                plan.destinations.clone(),
-                Some(record),
-                format!(
-                    "prepared by `waymark plan`: {} cuboids placed by the {:?} algorithm for a \
-                     {:.2} m range",
-                    plan.db.cuboids.len(),
-                    plan.algorithm,
-                    plan.range_m
-                ),
-            )
-        }
-        None => {
-            let mut d = source.destinations.clone();
-            for x in &mut d {
-                x.nearest_marker = None;
-            }
-            (
-                MarkerDb::default(),
-                d,
-                None,
-                "prepared by `waymark plan --no-markers`; no markers yet".to_string(),
-            )
-        }
-    };
-    let bundle = MapBundle {
-        format_version: FORMAT_VERSION,
-        provenance: Provenance {
-            created_at: crate::config::now_rfc3339(),
-            tool_version: format!("waymark {}", env!("CARGO_PKG_VERSION")),
-            source: source.source.clone(),
-            notes: vec![note],
-        },
-        grid: s.grid.clone(),
-        graph: s.graph.clone(),
-        destinations,
-        markers,
-        placement,
-    };
-    bundle
-        .validate()
-        .with_context(|| format!("the bundle of {} is not valid", source.label))?;
-
+    if let Some(picture) = &p.pictures.coverage {
+        files.push(("coverage.png".to_string(), picture.encode_png()?));
+    }
+    if let Some(m) = &p.markers {
+        files.push((
+            "placement.csv".to_string(),
+            m.plan.sheet.to_csv().into_bytes(),
+        ));
+        let json = m
+            .plan
+            .sheet
+            .to_json()
+            .context("cannot serialise the placement sheet")?;
+        files.push(("placement.json".to_string(), json.into_bytes()));
+    }
+    for (i, page) in p.pages().iter().enumerate() {
+        files.push((
+            format!("markers-{:02}.svg", i + 1),
+            page.clone().into_bytes(),
+        ));
+    }
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
     for (file, bytes) in &files {
         write_atomic(&out.join(file), bytes)?;
     }
-    remove_stale_pages(out, s.markers.as_ref().map_or(0, |(_, p)| p.pages.len()));
+    remove_stale_pages(out, p.pages().len());
     DirStore::open(out)
-        .and_then(|store| store.save(name, &bundle))
+        .and_then(|store| store.save(&p.name, &p.bundle))
         .with_context(|| format!("cannot save the bundle in {}", out.display()))?;
     Ok(())
 }
@@ -372,24 +350,25 @@ fn remove_stale_pages(out: &Path, pages: usize) {
 }
 
 /// The summary `plan` prints (and writes as `summary.txt`).
-pub fn summary_text(s: &PlanSummary, out: &Path) -> String {
+pub fn summary_text(p: &PreparedBuilding, out: &Path) -> String {
     use std::fmt::Write as _;
     let mut t = String::new();
-    let (free, occ, unknown) = s.grid.census();
-    let g = &s.graph;
+    let grid = &p.bundle.grid;
+    let (free, occ, unknown) = grid.census();
+    let g = &p.bundle.graph;
     let _ = writeln!(
         t,
         "map        {} × {} cells at {:.3} m ({:.1} m × {:.1} m)",
-        s.grid.width,
-        s.grid.height,
-        s.grid.resolution,
-        s.grid.width as f64 * s.grid.resolution,
-        s.grid.height as f64 * s.grid.resolution
+        grid.width,
+        grid.height,
+        grid.resolution,
+        grid.width as f64 * grid.resolution,
+        grid.height as f64 * grid.resolution
     );
     let _ = writeln!(
         t,
         "cells      {free} free ({:.0} m²), {occ} occupied, {unknown} unknown",
-        free as f64 * s.grid.cell_area_m2()
+        free as f64 * grid.cell_area_m2()
     );
     let _ = writeln!(
         t,
@@ -412,19 +391,45 @@ pub fn summary_text(s: &PlanSummary, out: &Path) -> String {
                 .join(", ")
         );
     }
-    if let Some((run, plan)) = &s.markers {
-        for line in place::summary_lines(run, plan) {
+    let _ = writeln!(
+        t,
+        "places     {} destination{}",
+        p.bundle.destinations.len(),
+        if p.bundle.destinations.len() == 1 {
+            ""
+        } else {
+            "s"
+        }
+    );
+    if let Some(m) = &p.markers {
+        for line in place::summary_lines(&m.run, &m.plan) {
             let _ = writeln!(t, "{line}");
         }
+        let far = m
+            .plan
+            .destination_markers
+            .iter()
+            .filter(|d| d.how != MarkerMatch::Covering)
+            .count();
+        if far > 0 {
+            let _ = writeln!(
+                t,
+                "           ({far} destination{} without a covering marker)",
+                if far == 1 { "" } else { "s" }
+            );
+        }
     }
-    for (stage, d) in &s.timings {
+    for w in &p.warnings {
+        let _ = writeln!(t, "warning    {w}");
+    }
+    for (stage, d) in &p.timings {
         let _ = writeln!(
             t,
             "time       {stage:<18} {:>9.1} ms",
             d.as_secs_f64() * 1e3
         );
     }
-    let total: Duration = s.timings.iter().map(|(_, d)| *d).sum();
+    let total: Duration = p.timings.iter().map(|(_, d)| *d).sum();
     let _ = writeln!(
         t,
         "time       {:<18} {:>9.1} ms",
@@ -433,22 +438,6 @@ pub fn summary_text(s: &PlanSummary, out: &Path) -> String {
     );
     let _ = writeln!(t, "written    {}", out.display());
     t
-}
-
-/// Writes bytes to a file atomically: temp file beside it, fsync, rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    use std::io::Write;
-    let tmp = path.with_extension("tmp");
-    let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// A bundle name from free text: letters, digits, `-` and `_` only.
@@ -464,4 +453,35 @@ fn sanitize(name: &str) -> String {
         })
         .collect();
     if s.is_empty() { "map".to_string() } else { s }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marker_sizes_in_every_unit() {
+        for t in ["20cm", "200mm", "0.2m", "0.2", " 20 cm", "20CM"] {
+            let m = parse_marker_size_m(t).unwrap();
+            assert!((m - 0.2).abs() < 1e-12, "{t}: {m}");
+        }
+        assert!(parse_marker_size_m("20").unwrap_err().contains("20cm"));
+        assert!(parse_marker_size_m("abc").is_err());
+        assert!(parse_marker_size_m("-3cm").is_err());
+        assert_eq!(parse_range_m("4.25").unwrap(), 4.25);
+        assert_eq!(parse_range_m("4.25m").unwrap(), 4.25);
+        assert!(parse_range_m("0").is_err());
+    }
+
+    #[test]
+    fn range_from_size_or_range_or_default() {
+        let mut a = MarkerArgs::default();
+        assert!(a.markers);
+        let (r, s) = a.range_and_size(4.25);
+        assert!((r - 4.25).abs() < 1e-12 && (s - 0.2).abs() < 1e-12);
+        a.marker_size = Some(0.1);
+        assert!((a.range_and_size(4.25).0 - 2.125).abs() < 1e-12);
+        a.range = Some(6.0);
+        assert_eq!(a.range_and_size(4.25).0, 6.0);
+    }
 }

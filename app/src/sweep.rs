@@ -15,11 +15,12 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 use waymark_maps::edt::{self, ClearanceMap};
 use waymark_maps::grid::OccupancyGrid;
-use waymark_maps::placement::{LowerBound, PlacementConfig, PlacementError};
+use waymark_maps::placement::{LowerBound, PlacementConfig};
+use waymark_pipeline::prepare::{PrepareError, Progress, Stage, Steps, place};
 
 use crate::config::Config;
-use crate::place;
-use crate::plan::{load_source, progress_bar, write_atomic};
+use crate::files::{Bar, write_atomic};
+use crate::plan::{self as plan_cmd, load_source};
 
 /// Where the plot's font is read from.
 pub const DEJAVU_SANS: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
@@ -34,7 +35,7 @@ pub struct SweepArgs {
     #[arg(long)]
     pub demo: bool,
     /// Tracking ranges, metres, comma-separated.
-    #[arg(long, value_delimiter = ',', value_parser = place::parse_range_m,
+    #[arg(long, value_delimiter = ',', value_parser = plan_cmd::parse_range_m,
           default_value = "1,2,3,4.25,5,6,7")]
     pub ranges: Vec<f64>,
     /// Where to write sweep.md and sweep.png. Default: `./sweep-NAME`.
@@ -80,19 +81,24 @@ pub struct SweepRow {
     pub bound_time: Duration,
 }
 
-/// Places markers at every range (`progress` gets four steps per range).
+/// Places markers at every range.
 pub fn sweep(
     grid: &OccupancyGrid,
     clearance: &ClearanceMap,
     cfg: &PlacementConfig,
     ranges: &[f64],
-    progress: &indicatif::ProgressBar,
-) -> Result<Vec<SweepRow>, PlacementError> {
+    progress: &mut dyn Progress,
+) -> Result<Vec<SweepRow>, PrepareError> {
+    let planned: Vec<Stage> = ranges
+        .iter()
+        .flat_map(|_| [Stage::Placement, Stage::LowerBound])
+        .collect();
+    let mut steps = Steps::new(progress, &planned);
     ranges
         .iter()
         .map(|&range_m| {
             let c = PlacementConfig { range_m, ..*cfg };
-            let run = place::place_markers(grid, clearance, &c, progress)?;
+            let run = place::place_markers(grid, clearance, &c, &mut steps)?;
             Ok(SweepRow {
                 range_m,
                 paper: run.paper.markers.len(),
@@ -269,7 +275,11 @@ pub fn plot_png(
             .map_err(|e| err(&e))?;
         root.present().map_err(|e| err(&e))?;
     }
-    crate::render::encode_rgb_png(&buf, width as usize, height as usize)
+    Ok(waymark_pipeline::render::encode_rgb_png(
+        &buf,
+        width as usize,
+        height as usize,
+    )?)
 }
 
 /// Runs `waymark sweep`.
@@ -293,24 +303,22 @@ pub fn compute(cfg: &Config, args: &SweepArgs) -> anyhow::Result<(Vec<SweepRow>,
         !args.ranges.is_empty(),
         "give at least one range (--ranges 1,2,4.25)"
     );
-    let progress = progress_bar(2 + 4 * args.ranges.len() as u64, args.quiet);
-    progress.set_message("reading map");
+    let mut progress = Bar::new(args.quiet);
+    progress.message("reading map");
     let source = load_source(map)?;
-    progress.inc(1);
-    progress.set_message("distance transform");
+    progress.message("distance transform");
     let t = Instant::now();
     let clearance = edt::clearance_map(&source.grid);
     tracing::info!("clearance in {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
-    progress.inc(1);
     let rows = sweep(
         &source.grid,
         &clearance,
         &cfg.placement,
         &args.ranges,
-        &progress,
+        &mut progress,
     )
     .with_context(|| format!("cannot place markers on {}", source.label))?;
-    progress.finish_and_clear();
+    progress.finish();
     let (free, _, _) = source.grid.census();
     let title = format!(
         "{}: markers vs range ({:.0} m² free, {} m cells)",

@@ -22,10 +22,45 @@ pub fn difference(to_rad: f64, from_rad: f64) -> f64 {
     normalize(to_rad - from_rad)
 }
 
+/// Serde for an angle kept in radians inside and written in degrees in configuration
+/// files (`#[serde(rename = "x_deg", with = "waymark_maps::angle::degrees")]`): the one
+/// conversion at the edge.
+pub mod degrees {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes radians as degrees.
+    pub fn serialize<S: Serializer>(rad: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_f64(round_degrees(rad.to_degrees()))
+    }
+
+    /// Reads degrees as radians.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        f64::deserialize(d).map(f64::to_radians)
+    }
+
+    /// Degrees without the noise of the round trip through radians (`45.00000000000001`).
+    fn round_degrees(deg: f64) -> f64 {
+        let r = (deg * 1e9).round() / 1e9;
+        if r.is_finite() { r } else { deg }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn degrees_in_files_radians_inside() {
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct S {
+            #[serde(rename = "turn_deg", with = "super::degrees")]
+            turn_rad: f64,
+        }
+        let s: S = serde_json::from_str(r#"{"turn_deg": 45}"#).unwrap();
+        assert!((s.turn_rad - PI / 4.0).abs() < 1e-15);
+        assert_eq!(serde_json::to_string(&s).unwrap(), r#"{"turn_deg":45.0}"#);
+    }
 
     #[test]
     fn known_values() {

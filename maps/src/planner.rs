@@ -96,6 +96,7 @@ pub struct PlannerConfig {
     /// An end in an obstacle moves to the nearest free cell within this distance.
     pub free_search_radius_m: f64,
     /// Waypoints where the route turns by less than this are merged away.
+    #[serde(rename = "min_turn_deg", with = "crate::angle::degrees")]
     pub min_turn_rad: f64,
     /// Waypoints with a leg shorter than this on either side are merged away.
     pub min_leg_m: f64,

@@ -1,7 +1,9 @@
-//! The demo building, the dialog, the planner, the sim localizer and the walker together.
+//! The demo building, the navigation session, the planner, the sim localizer and the
+//! walker together (`waymark demo`'s loop).
 
 use waymark::config::Config;
-use waymark::demo::{DemoArgs, Speaker, simulate};
+use waymark::demo::{DemoArgs, simulate};
+use waymark_pipeline::drive::Entry;
 
 fn args(say: &[&str], blackout: &str, seed: u64) -> DemoArgs {
     DemoArgs {
@@ -15,38 +17,61 @@ fn args(say: &[&str], blackout: &str, seed: u64) -> DemoArgs {
 #[test]
 fn default_demo_runs_to_arrival() {
     let cfg = Config::load(None).unwrap();
-    let (out, _, _) = simulate(&cfg, &DemoArgs::default()).unwrap();
-    for l in &out.transcript {
-        println!("{l}");
+    let w = simulate(&cfg, &DemoArgs::default()).unwrap();
+    for e in &w.journey.entries {
+        println!("{e}");
     }
-    assert!(out.arrived, "the demo did not arrive");
-    assert_eq!(out.destination_id.as_deref(), Some("room-104"));
-    let d = out.final_distance_m.unwrap();
+    assert!(w.journey.arrived, "the demo did not arrive");
+    assert_eq!(w.journey.destination_id.as_deref(), Some("room-104"));
+    let d = w.final_distance_m.unwrap();
     assert!(
         d <= cfg.dialog.guidance.arrival_radius_m + 0.3,
         "ended {d:.2} m from the goal"
     );
-    assert_eq!(out.bumps, 0, "the walker bumped into a wall");
-    let last = out
-        .transcript
-        .iter()
-        .rev()
-        .find(|l| l.speaker == Speaker::System)
-        .unwrap();
+    assert_eq!(w.journey.bumps, 0, "the walker bumped into a wall");
+    let said = w.said();
+    let last = said.last().unwrap();
+    assert!(last.starts_with("You have arrived at room 104"), "{last}");
+    // The route summary is heard (the review found it superseded by the first
+    // instruction and never said).
     assert!(
-        last.text.starts_with("You have arrived at room 104"),
-        "{}",
-        last.text
+        said.iter().any(|s| s.starts_with("Room 104 is")),
+        "no route summary: {said:#?}"
     );
+}
+
+/// Every prompt the dialog issued is said or reported dropped, with the reason; none
+/// vanishes.
+#[test]
+fn every_prompt_is_said_or_dropped_with_a_reason() {
+    let cfg = Config::load(None).unwrap();
+    let w = simulate(&cfg, &args(&["go to room 109", "yes"], "12:20", 3)).unwrap();
+    assert!(w.journey.arrived);
+    let dropped: Vec<(&str, &str)> = w
+        .journey
+        .entries
+        .iter()
+        .filter_map(|e| match e {
+            Entry::Dropped { text, reason, .. } => Some((text.as_str(), *reason)),
+            _ => None,
+        })
+        .collect();
+    for (text, reason) in &dropped {
+        assert!(!reason.is_empty(), "{text} dropped without a reason");
+    }
+    // "Marker found." after the blackout is heard.
+    let said = w.said();
+    assert!(said.contains(&"Marker found."), "{said:#?} {dropped:#?}");
 }
 
 #[test]
 fn no_movement_prompt_on_a_stale_pose() {
     let cfg = Config::load(None).unwrap();
     // A long blackout in the middle of the walk.
-    let (out, _, _) = simulate(&cfg, &args(&["go to room 109", "yes"], "12:20", 3)).unwrap();
-    assert!(out.arrived);
-    let moving: Vec<_> = out
+    let w = simulate(&cfg, &args(&["go to room 109", "yes"], "12:20", 3)).unwrap();
+    assert!(w.journey.arrived);
+    let moving: Vec<_> = w
+        .journey
         .prompts
         .iter()
         .filter(|(_, p, _)| p.is_movement())
@@ -55,12 +80,12 @@ fn no_movement_prompt_on_a_stale_pose() {
     for (t, p, fresh) in &moving {
         assert!(*fresh, "movement prompt {p:?} at {t:.2} s on a stale pose");
     }
-    let texts: Vec<&str> = out.transcript.iter().map(|l| l.text.as_str()).collect();
-    let asked_to_stop = texts
+    let asked_to_stop = w
+        .said()
         .iter()
         .filter(|t| t.starts_with("Please stop, I am looking for a marker"))
         .count();
-    assert_eq!(asked_to_stop, 1, "{texts:#?}");
+    assert_eq!(asked_to_stop, 1, "{:#?}", w.said());
 }
 
 #[test]
@@ -68,22 +93,38 @@ fn every_room_is_reachable_from_the_start() {
     let cfg = Config::load(None).unwrap();
     for n in [101, 102, 105, 107, 110] {
         let say = format!("take me to room {n}");
-        let (out, _, _) = simulate(&cfg, &args(&[&say, "yes"], "none", n)).unwrap();
-        assert!(out.arrived, "did not arrive at room {n}");
-        assert_eq!(out.destination_id, Some(format!("room-{n}")));
+        let w = simulate(&cfg, &args(&[&say, "yes"], "none", n)).unwrap();
+        assert!(w.journey.arrived, "did not arrive at room {n}");
+        assert_eq!(w.journey.destination_id, Some(format!("room-{n}")));
     }
 }
 
 #[test]
 fn nearest_restroom_goes_by_walking_distance() {
     let cfg = Config::load(None).unwrap();
-    let (out, building, _) = simulate(
+    let w = simulate(
         &cfg,
         &args(&["take me to the nearest restroom", "yes"], "none", 2),
     )
     .unwrap();
-    assert!(out.arrived);
-    let id = out.destination_id.unwrap();
-    let dest = building.destination(&id).unwrap();
+    assert!(w.journey.arrived);
+    let id = w.journey.destination_id.unwrap();
+    let dest = w.bundle.destinations.iter().find(|d| d.id == id).unwrap();
     assert_eq!(dest.category, waymark_maps::destination::Category::Restroom);
+}
+
+#[test]
+fn a_start_outside_the_building_is_a_clear_error() {
+    let cfg = Config::load(None).unwrap();
+    let mut a = DemoArgs::default();
+    a.site.from = Some("30,30".into());
+    let err = simulate(&cfg, &a).err().expect("started in a wall");
+    let msg = format!("{err:#}");
+    assert!(msg.contains("not in a walkable part"), "{msg}");
+    a.site.from = Some("the moon".into());
+    let msg = format!("{:#}", simulate(&cfg, &a).err().expect("started nowhere"));
+    assert!(
+        msg.contains("no destination is called \"the moon\""),
+        "{msg}"
+    );
 }

@@ -8,11 +8,14 @@
 use std::path::{Path, PathBuf};
 
 use waymark::config::Config;
-use waymark::guide::{self, Entry, GuideArgs, Output, PcmSource};
+use waymark::guide::{self, GuideArgs};
 use waymark_backends::sim::building::demo_building;
+use waymark_maps::pose::position;
+use waymark_pipeline::drive::Entry;
 use waymark_voice::asr::grammar::Grammar;
 use waymark_voice::asr::{self, Recognizer, RecognizerConfig};
 use waymark_voice::audio::{self, Pcm, RATE_HZ};
+use waymark_voice::prompt::Prompt;
 use waymark_voice::speech::{self, SpeakerConfig, Synthesizer};
 
 type R<T = ()> = Result<T, Box<dyn std::error::Error>>;
@@ -57,38 +60,35 @@ fn run(input: Pcm, dir: &Path) -> R<guide::GuideRun> {
         out: dir.to_path_buf(),
         ..GuideArgs::default()
     };
-    let mut source = PcmSource::new(input)?;
-    let output = Output::Files {
-        synth: synthesizer()?,
-        dir: dir.to_path_buf(),
-    };
-    Ok(guide::run_loop(
+    Ok(guide::run_wav(
         &cfg,
         &args,
-        &mut source,
-        recognizer()?,
-        output,
+        input,
+        Some(recognizer()?),
+        synthesizer()?,
     )?)
 }
 
 fn heard(run: &guide::GuideRun) -> Vec<(String, bool)> {
-    run.entries
+    run.walk
+        .journey
+        .entries
         .iter()
         .filter_map(|e| match e {
-            Entry::Heard { heard, .. } => Some((heard.text.clone(), heard.rejected())),
+            Entry::Heard { said, .. } => Some((said.heard.text.clone(), said.heard.rejected())),
             _ => None,
         })
         .collect()
 }
 
 fn said(run: &guide::GuideRun) -> Vec<String> {
-    run.entries
-        .iter()
-        .filter_map(|e| match e {
-            Entry::Said { text, .. } => Some(text.clone()),
-            _ => None,
-        })
-        .collect()
+    run.walk.said().iter().map(|s| s.to_string()).collect()
+}
+
+fn print(run: &guide::GuideRun) {
+    for e in &run.walk.journey.entries {
+        println!("{e}");
+    }
 }
 
 fn words(s: &str) -> String {
@@ -112,11 +112,10 @@ fn a_spoken_conversation_ends_in_arrival_and_every_prompt_is_recognised_back() -
     let dir = tempfile::tempdir()?;
     let input = audio::wav::read_16k(&fixture("conversation-104.wav"))?;
     let run = run(input, dir.path())?;
-    for e in &run.entries {
-        println!("{e}");
-    }
-    assert!(run.outcome.arrived, "no arrival");
-    assert_eq!(run.outcome.destination_id.as_deref(), Some("room-104"));
+    print(&run);
+    let j = &run.walk.journey;
+    assert!(j.arrived, "no arrival");
+    assert_eq!(j.destination_id.as_deref(), Some("room-104"));
     let h = heard(&run);
     assert!(
         h.iter()
@@ -125,7 +124,7 @@ fn a_spoken_conversation_ends_in_arrival_and_every_prompt_is_recognised_back() -
     );
     assert!(h.iter().any(|(t, r)| !r && t == "yes"), "{h:?}");
     // Safety: no movement prompt was given from a stale pose.
-    for (t, p, fresh) in &run.outcome.prompts {
+    for (t, p, fresh) in &j.prompts {
         assert!(
             !p.is_movement() || *fresh,
             "movement prompt at {t:.1} s from a stale pose: {p:?}"
@@ -160,7 +159,7 @@ fn a_spoken_conversation_ends_in_arrival_and_every_prompt_is_recognised_back() -
         run.prompt_files.len() - wrong.len()
     );
     assert!(wrong.is_empty(), "{wrong:#?}");
-    for l in &run.latencies {
+    for l in &j.latencies {
         println!(
             "reply latency {:.0} ms (endpoint {:.0} + compute {:.1})",
             l.total_ms(),
@@ -168,7 +167,7 @@ fn a_spoken_conversation_ends_in_arrival_and_every_prompt_is_recognised_back() -
             l.compute_ms
         );
     }
-    assert!(!run.latencies.is_empty());
+    assert!(!j.latencies.is_empty());
     Ok(())
 }
 
@@ -184,14 +183,12 @@ fn speech_outside_the_grammar_is_rejected_and_answered_calmly() -> R {
         "@2",
     ])?;
     let run = run(input, dir.path())?;
-    for e in &run.entries {
-        println!("{e}");
-    }
+    print(&run);
     let h = heard(&run);
     assert!(h.first().is_some_and(|(_, rejected)| *rejected), "{h:?}");
     let s = said(&run);
     assert!(s.iter().any(|t| t.contains("didn't catch that")), "{s:?}");
-    assert!(run.outcome.arrived);
+    assert!(run.walk.journey.arrived);
     Ok(())
 }
 
@@ -217,6 +214,13 @@ fn from_fixtures(pieces: &[Piece]) -> R<Pcm> {
     Ok(pcm)
 }
 
+/// Barge-in and cancel, each checked so that the test fails without the behaviour: the
+/// question that "yes" is said over is the one cut, while "yes" is being spoken; and
+/// "cancel" — said well before the walk could arrive, with time enough left to arrive —
+/// is answered "Guidance cancelled.", after which the wearer is never told to move and
+/// stands still, never arriving. (The review found the earlier version passing without
+/// cancel: its time limit ended the walk first, and its text check matched "…or
+/// cancel." in another prompt.)
 #[test]
 fn yes_said_over_the_question_cuts_it_off_and_cancel_ends_guidance() -> R {
     let dir = tempfile::tempdir()?;
@@ -230,34 +234,86 @@ fn yes_said_over_the_question_cuts_it_off_and_cancel_ends_guidance() -> R {
         Piece::Cut("en-us-190-cancel-pink.wav", 0.0, 10.0),
         Piece::Pause(3.0),
     ])?;
-    let cfg_max = 40.0;
     let cfg = Config::default();
+    // Without "cancel" this walk arrives after about 46 s; leave far more.
     let args = GuideArgs {
         out: dir.path().to_path_buf(),
-        max_time_s: cfg_max,
+        max_time_s: 120.0,
         ..GuideArgs::default()
     };
-    let mut source = PcmSource::new(input)?;
-    let output = Output::Files {
-        synth: synthesizer()?,
-        dir: dir.path().to_path_buf(),
-    };
-    let run = guide::run_loop(&cfg, &args, &mut source, recognizer()?, output)?;
-    for e in &run.entries {
-        println!("{e}");
-    }
-    let cuts: Vec<&Entry> = run
+    let run = guide::run_wav(&cfg, &args, input, Some(recognizer()?), synthesizer()?)?;
+    print(&run);
+    let j = &run.walk.journey;
+    // Barge-in: the confirmation question is cut while "yes" is being said.
+    let yes = j
         .entries
         .iter()
-        .filter(|e| matches!(e, Entry::Cut { .. }))
-        .collect();
-    assert!(!cuts.is_empty(), "no barge-in");
-    let s = said(&run);
+        .find_map(|e| match e {
+            Entry::Heard { t_s, said } if said.heard.text == "yes" => Some((*t_s, said.speech_s)),
+            _ => None,
+        })
+        .ok_or("\"yes\" not heard")?;
+    let (yes_start, yes_end) = yes.1.ok_or("no speech times")?;
+    let cut = j
+        .entries
+        .iter()
+        .find_map(|e| match e {
+            Entry::Cut { t_s, text, .. } => Some((*t_s, text.clone())),
+            _ => None,
+        })
+        .ok_or("no barge-in")?;
     assert!(
-        s.iter().any(|t| t.to_lowercase().contains("cancel")),
-        "{s:?}"
+        cut.1.contains("Shall I take you there"),
+        "the cut prompt was {:?}",
+        cut.1
     );
-    assert!(!run.outcome.arrived);
+    assert!(
+        cut.0 >= yes_start && cut.0 <= yes.0 + 0.05 && cut.0 >= yes_end - 1.0,
+        "cut at {:.2} s, yes spoken {yes_start:.2}–{yes_end:.2} s, decided {:.2} s",
+        cut.0,
+        yes.0
+    );
+    // Cancel: heard, answered, and nothing but standing still afterwards.
+    let cancel_s = j
+        .entries
+        .iter()
+        .find_map(|e| match e {
+            Entry::Heard { t_s, said } if said.heard.text == "cancel" => Some(*t_s),
+            _ => None,
+        })
+        .ok_or("\"cancel\" not heard")?;
+    let answered = j
+        .prompts
+        .iter()
+        .find(|(t, p, _)| *t >= cancel_s && *p == Prompt::Cancelled)
+        .ok_or("\"Guidance cancelled.\" was never said after \"cancel\"")?;
+    assert!(
+        answered.0 - cancel_s < 1.5,
+        "answered {:.2} s late",
+        answered.0 - cancel_s
+    );
+    let moved_after: Vec<_> = j
+        .prompts
+        .iter()
+        .filter(|(t, p, _)| *t > cancel_s && p.is_movement())
+        .collect();
+    assert!(
+        moved_after.is_empty(),
+        "told to move after cancel: {moved_after:?}"
+    );
+    assert!(!j.arrived, "arrived although cancelled");
+    // The walker stood still from shortly after the answer to the end (the run goes on
+    // to its time limit: nothing else was said).
+    assert!(
+        j.duration_s > answered.0 + 10.0,
+        "the run ended right after cancel"
+    );
+    let at = |t: f64| {
+        let i = ((t / j.duration_s) * (j.track.len() - 1) as f64).round() as usize;
+        position(&j.track[i.min(j.track.len() - 1)])
+    };
+    let d = (at(j.duration_s) - at(answered.0 + 1.0)).norm();
+    assert!(d < 0.05, "walked {d:.2} m after cancel");
     Ok(())
 }
 

@@ -7,17 +7,24 @@
 use std::path::Path;
 
 use waymark::config::Config;
-use waymark::place::{self, MarkerArgs};
-use waymark::plan::{self, PlanArgs};
+use waymark::plan::{self, MarkerArgs, PlanArgs};
 use waymark::sweep::{self, SweepArgs};
 use waymark_backends::sim::building::demo_building;
 use waymark_maps::bundle::MapBundle;
 use waymark_maps::edt;
 use waymark_maps::grid::{OCCUPIED, OccupancyGrid, is_free_value};
 use waymark_maps::placement::{Candidate, PlacementConfig};
+use waymark_pipeline::prepare::{Quiet, Stage, Steps, place};
 
-fn quiet() -> indicatif::ProgressBar {
-    indicatif::ProgressBar::hidden()
+#[allow(clippy::unwrap_used)] // a test helper
+fn place_markers(
+    grid: &OccupancyGrid,
+    clearance: &waymark_maps::edt::ClearanceMap,
+    cfg: &PlacementConfig,
+) -> place::PlacementRun {
+    let mut quiet = Quiet;
+    let mut steps = Steps::new(&mut quiet, &[Stage::Placement, Stage::LowerBound]);
+    place::place_markers(grid, clearance, cfg, &mut steps).unwrap()
 }
 
 #[test]
@@ -142,7 +149,7 @@ fn chosen_markers_cover_every_coverable_cell_of_the_demo_building() {
     let b = demo_building();
     let clearance = edt::clearance_map(&b.grid);
     let cfg = PlacementConfig::default();
-    let run = place::place_markers(&b.grid, &clearance, &cfg, &quiet()).unwrap();
+    let run = place_markers(&b.grid, &clearance, &cfg);
     let r = cfg.range_m / b.grid.resolution;
     let r2 = (r * r + 1e-9).floor() as i64;
     for placement in [&run.better, &run.paper] {
@@ -201,7 +208,7 @@ fn bound_at_most_better_at_most_paper_on_the_demo_building() {
             range_m,
             ..PlacementConfig::default()
         };
-        let run = place::place_markers(&b.grid, &clearance, &cfg, &quiet()).unwrap();
+        let run = place_markers(&b.grid, &clearance, &cfg);
         let (paper, better, bound) = (
             run.paper.markers.len(),
             run.better.markers.len(),

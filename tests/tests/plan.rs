@@ -3,8 +3,7 @@
 use std::path::PathBuf;
 
 use waymark::config::Config;
-use waymark::place::MarkerArgs;
-use waymark::plan::{PlanArgs, run};
+use waymark::plan::{MarkerArgs, PlanArgs, run};
 
 fn shared_maps() -> Option<PathBuf> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/maps");

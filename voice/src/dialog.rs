@@ -9,7 +9,9 @@
 //! **Safety.** Every prompt goes through one function, `Dialog::say`, and that function
 //! refuses any movement prompt (turn, walk) unless the newest pose is fresh: not lost
 //! and no older than [`DialogConfig::stale_after_s`] at the dialog's notion of now (the
-//! latest [`Event::Tick`], or the newest pose stamp if later). Instead the wearer hears
+//! latest [`Event::Tick`], or the hand-over time of the latest [`Event::Pose`]). A pose
+//! stamped after the time it is handed over is never fresh and is ignored. Instead the
+//! wearer hears
 //! "Please stop, I am looking for a marker." once and the turret sweeps; when a fresh
 //! pose returns, "Marker found." and the current instruction.
 
@@ -24,6 +26,10 @@ use crate::intent::{self, Intent};
 use crate::matching::{MatchResult, Matcher};
 use crate::phrasing::{Phraser, Units, Verbosity};
 use crate::prompt::{Place, Prompt, Relative, Side, Target};
+
+/// A pose may be stamped this far after the dialog's now and still count (rounding of
+/// the caller's clock arithmetic), seconds.
+const FUTURE_TOLERANCE_S: f64 = 1e-6;
 
 /// A route the planner found, and which of the requested goals it leads to.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,8 +65,15 @@ pub enum Event {
         /// Recogniser confidence in `[0, 1]`.
         confidence: f32,
     },
-    /// A new pose estimate.
-    Pose(PoseEstimate),
+    /// A new pose estimate, handed over at `now_s` (seconds on the clock of
+    /// [`Event::Tick`]): the dialog's now moves on to `now_s` first. A pose stamped after
+    /// `now_s` is never fresh and is ignored.
+    Pose {
+        /// The estimate, stamped with the time it was measured.
+        estimate: PoseEstimate,
+        /// When it is handed over.
+        now_s: f64,
+    },
     /// The localizer lost every marker.
     PoseLost,
     /// The planner's answer to [`Action::Plan`].
@@ -89,10 +102,15 @@ pub enum Action {
 }
 
 /// Settings of the dialog. Read from the app's TOML; every field has a default.
+///
+/// Some settings protect the wearer and are refused past what is safe
+/// ([`DialogConfig::check_safety`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct DialogConfig {
-    /// Tolerances of guidance (heading bands, radii, off-route distance).
+    /// Tolerances of guidance (heading bands, radii, off-route distance). Not read from
+    /// the `[dialog]` section: the app's `[guidance]` section sets it, in degrees.
+    #[serde(skip)]
     pub guidance: GuidanceConfig,
     /// A pose older than this (seconds) is stale: no movement prompt is given from it.
     pub stale_after_s: f64,
@@ -134,6 +152,88 @@ impl Default for DialogConfig {
             landmark_radius_m: 1.5,
             arrival_side_min_m: 0.3,
         }
+    }
+}
+
+/// A setting refused because it would endanger the wearer.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{key} = {value} is refused: {why} (allowed: {allowed})")]
+pub struct UnsafeSetting {
+    /// The setting, as the configuration file names it (`[dialog] stale_after_s`).
+    pub key: &'static str,
+    /// The value given, in the file's units.
+    pub value: f64,
+    /// The values allowed.
+    pub allowed: &'static str,
+    /// Why the limit exists.
+    pub why: &'static str,
+}
+
+impl DialogConfig {
+    /// Checks the settings that protect the wearer; each refusal says why. Every
+    /// front-end runs this before guiding anyone.
+    ///
+    /// | setting | allowed | why |
+    /// |---|---|---|
+    /// | `[dialog] stale_after_s` | (0, 1] s | guidance on an older pose sends a walking person (1 m/s) on from where they were |
+    /// | `[dialog] off_route_s` | [0, 10] s | longer, a person off the route walks on unwarned (NavCog3 waits at most 10 s) |
+    /// | `[guidance] off_route_m` | (0, 3] m | farther off, a corridor's wall or a door is crossed before a re-plan |
+    /// | `[guidance] heading_tolerance_deg` | (0, 45]° | a wider band lets a person walk diagonally into a wall |
+    /// | `[guidance] arrival_radius_m` | (0, 2] m | "You have arrived" farther away leaves a blind person short of the door |
+    pub fn check_safety(&self) -> Result<(), UnsafeSetting> {
+        let g = &self.guidance;
+        let checks = [
+            (
+                "[dialog] stale_after_s",
+                self.stale_after_s,
+                self.stale_after_s > 0.0 && self.stale_after_s <= 1.0,
+                "above 0 and at most 1 s",
+                "a pose older than 1 s is not where a walking person is (at 1 m/s they have moved a metre)",
+            ),
+            (
+                "[dialog] off_route_s",
+                self.off_route_s,
+                (0.0..=10.0).contains(&self.off_route_s),
+                "0 to 10 s",
+                "a person off the route must be told within 10 s",
+            ),
+            (
+                "[guidance] off_route_m",
+                g.off_route_m,
+                g.off_route_m > 0.0 && g.off_route_m <= 3.0,
+                "above 0 and at most 3 m",
+                "farther off the route a person meets walls and doors before being re-routed",
+            ),
+            (
+                "[guidance] heading_tolerance_deg",
+                g.heading_tolerance_rad.to_degrees(),
+                g.heading_tolerance_rad > 0.0
+                    && g.heading_tolerance_rad <= 45f64.to_radians() + 1e-12,
+                "above 0 and at most 45°",
+                "a wider heading band lets a person walk diagonally into a wall",
+            ),
+            (
+                "[guidance] arrival_radius_m",
+                g.arrival_radius_m,
+                g.arrival_radius_m > 0.0 && g.arrival_radius_m <= 2.0,
+                "above 0 and at most 2 m",
+                "\"You have arrived\" farther away leaves a blind person short of the place",
+            ),
+        ];
+        for (key, value, ok, allowed, why) in checks {
+            // NaN fails every comparison, so it is refused too.
+            if !ok {
+                return Err(UnsafeSetting {
+                    key,
+                    // As written in the file (degrees come back from radians with
+                    // rounding noise).
+                    value: (value * 1e9).round() / 1e9,
+                    allowed,
+                    why,
+                });
+            }
+        }
+        Ok(())
     }
 }
 
@@ -308,7 +408,7 @@ impl Dialog {
         self.guidance.as_ref().map(|g| &g.guide)
     }
 
-    /// The dialog's notion of now: the latest tick or pose stamp, seconds.
+    /// The dialog's notion of now: the latest tick or pose hand-over time, seconds.
     pub fn now_s(&self) -> f64 {
         self.now_s
     }
@@ -316,6 +416,13 @@ impl Dialog {
     /// The last prompt said, if any.
     pub fn last_prompt(&self) -> Option<&Prompt> {
         self.last_prompt.as_ref()
+    }
+
+    /// True when speech heard with this recogniser confidence is acted on (at or above
+    /// [`DialogConfig::min_confidence`]). The one threshold: whatever else reacts to the
+    /// wearer's speech (barge-in cutting a prompt) asks this too.
+    pub fn acts_on(&self, confidence: f32) -> bool {
+        !confidence.is_nan() && confidence >= self.config.min_confidence
     }
 
     /// True while the newest pose may be guided on.
@@ -333,7 +440,12 @@ impl Dialog {
                 self.say(Prompt::WhereTo, Mode::Always, &mut out);
             }
             Event::Heard { text, confidence } => self.on_heard(&text, confidence, &mut out),
-            Event::Pose(p) => self.on_pose(p, &mut out),
+            Event::Pose { estimate, now_s } => {
+                if now_s.is_finite() {
+                    self.now_s = self.now_s.max(now_s);
+                }
+                self.on_pose(estimate, &mut out);
+            }
             Event::PoseLost => {
                 self.pose_lost = true;
                 if let Some(g) = &mut self.guidance {
@@ -427,7 +539,17 @@ impl Dialog {
         if self.pose.is_some_and(|old| p.stamp_s < old.stamp_s) {
             return; // out of order
         }
-        self.now_s = self.now_s.max(p.stamp_s);
+        if p.stamp_s.is_nan() || p.stamp_s > self.now_s + FUTURE_TOLERANCE_S {
+            // Measured after now (a clock that jumped, a broken stamp) or not a number:
+            // never fresh, and not kept either, lest it turn "fresh" once the clock
+            // catches up with it.
+            tracing::warn!(
+                stamp_s = p.stamp_s,
+                now_s = self.now_s,
+                "pose stamped in the future ignored"
+            );
+            return;
+        }
         self.pose = Some(p);
         self.pose_lost = false;
         if self.fresh_pose().is_none() {
@@ -737,7 +859,7 @@ impl Dialog {
     }
 
     fn on_heard(&mut self, text: &str, confidence: f32, out: &mut Vec<Action>) {
-        if confidence.is_nan() || confidence < self.config.min_confidence {
+        if !self.acts_on(confidence) {
             self.not_understood(out);
             return;
         }
@@ -1007,5 +1129,58 @@ impl Dialog {
         };
         let place = self.place(&g.destination_id);
         self.say(Prompt::Remaining { place, distance_m }, Mode::Always, out);
+    }
+}
+
+#[cfg(test)]
+mod safety_tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_safe() {
+        DialogConfig::default().check_safety().unwrap();
+    }
+
+    #[test]
+    fn limits_that_protect_the_wearer_are_refused_with_the_reason() {
+        let refused = |c: DialogConfig| c.check_safety().unwrap_err();
+        let e = refused(DialogConfig {
+            stale_after_s: 1.5,
+            ..DialogConfig::default()
+        });
+        assert_eq!(e.key, "[dialog] stale_after_s");
+        let msg = e.to_string();
+        assert!(msg.contains("1.5") && msg.contains("at most 1 s"), "{msg}");
+        assert!(msg.contains("walking person"), "{msg}");
+        // 1 s itself is allowed; 0, negative and NaN are not.
+        DialogConfig {
+            stale_after_s: 1.0,
+            ..DialogConfig::default()
+        }
+        .check_safety()
+        .unwrap();
+        for v in [0.0, -1.0, f64::NAN] {
+            refused(DialogConfig {
+                stale_after_s: v,
+                ..DialogConfig::default()
+            });
+        }
+        assert_eq!(
+            refused(DialogConfig {
+                off_route_s: 30.0,
+                ..DialogConfig::default()
+            })
+            .key,
+            "[dialog] off_route_s"
+        );
+        let mut c = DialogConfig::default();
+        c.guidance.heading_tolerance_rad = 60f64.to_radians();
+        assert_eq!(refused(c).key, "[guidance] heading_tolerance_deg");
+        let mut c = DialogConfig::default();
+        c.guidance.arrival_radius_m = 5.0;
+        assert_eq!(refused(c).key, "[guidance] arrival_radius_m");
+        let mut c = DialogConfig::default();
+        c.guidance.off_route_m = 10.0;
+        assert_eq!(refused(c).key, "[guidance] off_route_m");
     }
 }

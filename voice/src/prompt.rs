@@ -282,18 +282,27 @@ pub enum Prompt {
 }
 
 impl Prompt {
-    /// How urgent the prompt is.
+    /// How urgent the prompt is. Every prompt that tells the wearer to stand still
+    /// ([`Motion::Halt`]: "Stop.", the marker search, off route, arrival, cancel, no
+    /// route) is Safety: it must not wait behind a sentence that is playing while the
+    /// wearer walks on.
     pub fn priority(&self) -> Priority {
+        if self.motion() == Some(Motion::Halt) {
+            return Priority::Safety;
+        }
         match self {
-            Prompt::Stop | Prompt::LookingForMarker | Prompt::OffRoute => Priority::Safety,
             Prompt::Turn { .. }
             | Prompt::GoStraight { .. }
             | Prompt::KeepGoing { .. }
             | Prompt::MarkerFound
-            | Prompt::Arrived { .. }
-            | Prompt::RouteSummary { .. }
-            | Prompt::Cancelled
-            | Prompt::NoRoute { .. } => Priority::Guidance,
+            | Prompt::RouteSummary { .. } => Priority::Guidance,
+            // Answers to what the wearer asked: they come before landmarks and other
+            // information, which wait for a quiet moment while guidance flows.
+            Prompt::WhereAmI { .. }
+            | Prompt::PositionUnknown
+            | Prompt::NothingNearby
+            | Prompt::Remaining { .. }
+            | Prompt::NotGuiding => Priority::Guidance,
             _ => Priority::Information,
         }
     }
@@ -345,6 +354,21 @@ impl Prompt {
             Some(Motion::TurnLeft | Motion::TurnRight | Motion::Walk)
         )
     }
+
+    /// True for instructions (turn, go straight, keep going): only the newest one
+    /// matters, so a newer instruction replaces one still waiting to be said, and a
+    /// safety prompt drops it. Announcements ("Marker found.", the route summary,
+    /// arrival) are not replaceable: they are said in order.
+    pub fn is_instruction(&self) -> bool {
+        self.is_movement()
+    }
+
+    /// True for prompts that are only true while the pose is fresh: movement prompts and
+    /// "Marker found.". One that waited in the queue while the pose went stale is not
+    /// said.
+    pub fn needs_fresh_pose(&self) -> bool {
+        self.is_movement() || matches!(self, Prompt::MarkerFound)
+    }
 }
 
 #[cfg(test)]
@@ -376,6 +400,21 @@ mod tests {
     #[test]
     fn priorities_and_motions() {
         assert!(Prompt::Stop.priority() > Prompt::GoStraight { distance_m: 3.0 }.priority());
+        // Whatever halts the wearer cannot wait behind a sentence that plays.
+        assert_eq!(Prompt::Cancelled.priority(), Priority::Safety);
+        assert_eq!(
+            Prompt::Arrived {
+                place: Place {
+                    id: "r".into(),
+                    name: "R".into(),
+                    pronunciation: None
+                },
+                side: None,
+                description: None
+            }
+            .priority(),
+            Priority::Safety
+        );
         assert!(Prompt::GoStraight { distance_m: 3.0 }.priority() > Prompt::WhereTo.priority());
         assert_eq!(
             Prompt::Turn {

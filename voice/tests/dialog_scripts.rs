@@ -142,8 +142,12 @@ impl Script {
         })
     }
 
+    /// A pose measured at `t`, handed over at `t`.
     fn pose(&mut self, x: f64, y: f64, theta: f64, t: f64) -> Vec<String> {
-        self.ev(Event::Pose(estimate(pose2(x, y, theta), t)))
+        self.ev(Event::Pose {
+            estimate: estimate(pose2(x, y, theta), t),
+            now_s: t,
+        })
     }
 
     fn tick(&mut self, t: f64) -> Vec<String> {
@@ -248,7 +252,7 @@ fn simulated_walker_follows_prompts_to_the_exit() {
     sc.ev(Event::Start);
     let mut pose = pose2(20.0, 0.0, NORTH);
     let mut t = 0.0;
-    sc.ev(Event::Pose(estimate(pose, t)));
+    sc.pose(20.0, 0.0, NORTH, t);
     sc.hear("take me to the main exit");
     assert_eq!(sc.hear("yes"), s(&["[plan exit]"]));
     let mut actions = sc.dialog.handle(Event::Route(Ok(PlannedRoute {
@@ -295,7 +299,10 @@ fn simulated_walker_follows_prompts_to_the_exit() {
             Motion::Halt => pose,
         };
         t += 0.2;
-        actions = sc.dialog.handle(Event::Pose(estimate(pose, t)));
+        actions = sc.dialog.handle(Event::Pose {
+            estimate: estimate(pose, t),
+            now_s: t,
+        });
     }
     assert!(finished, "never arrived: {said:#?}");
     assert!((position(&pose) - Point2::new(36.0, 5.0)).norm() < 0.7);
@@ -612,6 +619,34 @@ fn where_am_i() {
     );
 }
 
+/// The review's defect: the dialog took `now = max(now, stamp)`, so a pose stamped in
+/// the future was fresh and guided on (it even moved the clock on). It must not count.
+#[test]
+fn a_pose_stamped_in_the_future_is_never_fresh() {
+    let mut sc = guiding_to_104(expert());
+    sc.pose(3.0, 0.0, 0.0, 0.2);
+    assert_eq!(
+        sc.tick(2.0),
+        s(&["Please stop, I am looking for a marker.", "[sweep]"])
+    );
+    // Stale now; a pose claiming to be from 2.4 s arrives at 2.0 s.
+    let said = sc.ev(Event::Pose {
+        estimate: estimate(pose2(3.5, 0.0, 0.0), 2.4),
+        now_s: 2.0,
+    });
+    assert_eq!(said, s(&[]), "guided on a future pose");
+    assert!(!sc.dialog.pose_is_fresh());
+    // When the clock passes the bogus stamp, the pose is not "fresh" either: it was
+    // never kept.
+    assert_eq!(sc.tick(2.5), s(&[]));
+    assert!(!sc.dialog.pose_is_fresh());
+    // A pose stamped now resumes guidance.
+    assert_eq!(
+        sc.pose(3.6, 0.0, 0.0, 2.6),
+        s(&["Marker found.", "[track]", "Go straight, about 8 metres."])
+    );
+}
+
 #[test]
 fn pose_lost_mid_route_stops_then_resumes() {
     let mut sc = guiding_to_104(expert());
@@ -879,15 +914,17 @@ fn config_reads_from_toml() {
         verbosity = "expert"
         [units.steps]
         step_length_m = 0.7
-        [guidance]
-        off_route_m = 1.5
         "#,
     )
     .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(config.stale_after_s, 0.4);
     assert_eq!(config.verbosity, Verbosity::Expert);
     assert_eq!(config.units, Units::Steps { step_length_m: 0.7 });
-    assert_eq!(config.guidance.off_route_m, 1.5);
+    // Guidance tolerances are the app's `[guidance]` section (in degrees), not read here.
+    assert_eq!(
+        config.guidance,
+        waymark_maps::guidance::GuidanceConfig::default()
+    );
     assert_eq!(config.off_route_s, 3.0);
     assert_eq!(config.repeat_min_s, 4.0);
     assert_eq!(config.min_confidence, 0.5);
@@ -934,7 +971,8 @@ mod safety {
             dx: f64,
             dy: f64,
             dth: f64,
-            late: bool,
+            /// -1: a second late, 0: stamped now, 1: stamped in the future.
+            when: i8,
         },
         Lost,
         Tick(f64),
@@ -957,8 +995,8 @@ mod safety {
 
     fn step() -> impl Strategy<Value = Step> {
         prop_oneof![
-            4 => (-0.6f64..0.6, -0.6f64..0.6, -0.8f64..0.8, proptest::bool::weighted(0.2))
-                .prop_map(|(dx, dy, dth, late)| Step::Pose { dx, dy, dth, late }),
+            4 => (-0.6f64..0.6, -0.6f64..0.6, -0.8f64..0.8, prop_oneof![1 => Just(-1i8), 6 => Just(0i8), 1 => Just(1i8)])
+                .prop_map(|(dx, dy, dth, when)| Step::Pose { dx, dy, dth, when }),
             1 => Just(Step::Lost),
             2 => (0.0f64..1.5).prop_map(Step::Tick),
             2 => (0..SAID.len()).prop_map(Step::Hear),
@@ -980,10 +1018,10 @@ mod safety {
             let mut pending_goals: Option<Vec<String>> = None;
             for st in steps {
                 let event = match st {
-                    Step::Pose { dx, dy, dth, late } => {
+                    Step::Pose { dx, dy, dth, when } => {
                         x += dx; y += dy; th += dth;
-                        let stamp = if late { now - 1.0 } else { now + 0.1 };
-                        Event::Pose(estimate(pose2(x, y, th), stamp))
+                        let stamp = now + f64::from(when) * if when < 0 { 1.0 } else { 0.3 };
+                        Event::Pose { estimate: estimate(pose2(x, y, th), stamp), now_s: now }
                     }
                     Step::Lost => Event::PoseLost,
                     Step::Tick(dt) => Event::Tick(now + dt),
@@ -998,8 +1036,8 @@ mod safety {
                 };
                 // The test's own model of freshness.
                 match &event {
-                    Event::Pose(p) if newest.is_none_or(|n| p.stamp_s >= n) => {
-                        now = now.max(p.stamp_s);
+                    // A pose stamped after now is never fresh (and ignored).
+                    Event::Pose { estimate: p, .. } if newest.is_none_or(|n| p.stamp_s >= n) && p.stamp_s <= now => {
                         newest = Some(p.stamp_s);
                         lost = false;
                     }

@@ -71,7 +71,7 @@ proptest! {
                     if p == Priority::Safety && !waiting_safety.iter().any(|(w, _)| *w == s) {
                         waiting_safety.push((s.clone(), now));
                     }
-                    q.push(s, p, now);
+                    q.push(s, p, p == Priority::Guidance, now);
                 }
                 Op::Poll { playing } => {
                     let p = q.poll(now, playing);
@@ -103,7 +103,9 @@ proptest! {
             now += dt;
             let playing_safety = q.current().is_some_and(|c| c.priority == Priority::Safety);
             match op {
-                Op::Push(t, p) => q.push(text(t, p), p, now),
+                Op::Push(t, p) => {
+                    q.push(text(t, p), p, p == Priority::Guidance, now);
+                }
                 Op::Poll { playing } => {
                     let p = q.poll(now, playing);
                     if playing && playing_safety {
@@ -116,5 +118,41 @@ proptest! {
                 }
             }
         }
+    }
+
+    /// Every prompt pushed is started or reported dropped (with a reason), exactly once.
+    #[test]
+    fn every_push_is_accounted_for(
+        ops in proptest::collection::vec((op(), 0.01f64..1.5), 1..80)
+    ) {
+        let mut q = PromptQueue::new(QueueConfig::default());
+        let mut now = 0.0;
+        let mut pushed = std::collections::BTreeSet::new();
+        let mut fates: std::collections::BTreeMap<u64, &'static str> = Default::default();
+        let mut record = |id: u64, fate: &'static str| -> Result<(), TestCaseError> {
+            prop_assert!(fates.insert(id, fate).is_none(), "prompt {id} has two fates");
+            Ok(())
+        };
+        for (op, dt) in ops.into_iter().chain((0..200).map(|_| (Op::Poll { playing: false }, 0.5))) {
+            now += dt;
+            match op {
+                Op::Push(t, p) => {
+                    pushed.insert(q.push(text(t, p), p, p == Priority::Guidance, now));
+                }
+                Op::Poll { playing } => {
+                    if let Some(p) = q.poll(now, playing) {
+                        record(p.queued().id, "started")?;
+                    }
+                }
+                Op::BargeIn => {
+                    q.barge_in(now);
+                }
+            }
+            for d in q.take_dropped() {
+                record(d.queued.id, d.reason.words())?;
+            }
+        }
+        let accounted: std::collections::BTreeSet<u64> = fates.keys().copied().collect();
+        prop_assert_eq!(accounted, pushed);
     }
 }

@@ -42,6 +42,7 @@ pub enum WalkerCommand {
 #[serde(default)]
 pub struct WalkerConfig {
     /// Turning rate when asked to turn "slowly", rad/s (default 45°/s).
+    #[serde(rename = "turn_rate_deg_s", with = "waymark_maps::angle::degrees")]
     pub turn_rate_rad_s: f64,
     /// Walking speed, m/s (default 1.0).
     pub walk_speed_m_s: f64,
@@ -50,6 +51,7 @@ pub struct WalkerConfig {
     /// Heading drift while walking: standard deviation of the heading's random walk
     /// after one metre walked, radians; it grows with the square root of the distance
     /// (default 0.05 rad ≈ 3° per √m). Zero walks dead straight.
+    #[serde(rename = "heading_noise_deg", with = "waymark_maps::angle::degrees")]
     pub heading_noise_rad: f64,
     /// Relative variation of the walking speed: standard deviation of the speed factor
     /// (default 0.05, i.e. ±5 %). Zero walks at exactly `walk_speed_m_s`.

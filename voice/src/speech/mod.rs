@@ -53,7 +53,7 @@ pub mod text;
 #[cfg(feature = "tts")]
 pub mod tts;
 
-pub use queue::{Playback, PromptQueue, QueueConfig, Queued};
+pub use queue::{DropReason, Dropped, Playback, PromptQueue, QueueConfig, Queued};
 pub use text::TextSpeaker;
 
 /// The default voice: espeak-ng's American English.

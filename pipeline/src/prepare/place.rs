@@ -1,15 +1,14 @@
-//! Marker placement for `waymark plan` and `waymark sweep`: the paper's algorithm, ours
-//! and the lower bound on one shared coverage problem, then faces, association, the
+//! The marker stages of the preparation (and of `waymark sweep`): the paper's algorithm,
+//! ours and the lower bound on one shared coverage problem, then faces, association, the
 //! hand-over audit, the placement sheet, the printable faces and the coverage picture.
 //!
 //! Every algorithm lives in `waymark_maps::placement`; this module runs its stages in
-//! order, times them and turns the results into files for people.
+//! order, times them, reports them to [`Steps`] and turns the results into data for
+//! people (sheets, SVG pages, pictures).
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
-use clap::{Args, ValueEnum};
 use nalgebra::Point2;
 use waymark_maps::destination::Destination;
 use waymark_maps::edt::ClearanceMap;
@@ -22,117 +21,10 @@ use waymark_maps::placement::better::{self, BetterReport};
 use waymark_maps::placement::bound::{self, BoundStats};
 use waymark_maps::placement::faces::{self, FaceConfig};
 use waymark_maps::placement::print::{self, Page, PlacementSheet};
-use waymark_maps::placement::{
-    Algorithm, CoverageProblem, LowerBound, Placement, PlacementConfig, PlacementError,
-    tracking_range_m,
-};
+use waymark_maps::placement::{Algorithm, CoverageProblem, LowerBound, Placement, PlacementConfig};
 
+use super::{PrepareError, Stage, Steps};
 use crate::render::{Canvas, colour, lighten, palette};
-
-/// The marker options shared by `waymark plan` and `waymark sweep`.
-#[derive(Args, Debug, Clone)]
-pub struct MarkerArgs {
-    /// Place markers (on by default; `--no-markers` computes the path graph only).
-    #[arg(long = "no-markers", action = clap::ArgAction::SetFalse)]
-    pub markers: bool,
-    /// Side of the printed markers: `20cm`, `200mm`, `0.2m` or `0.2` (metres). The
-    /// tracking range follows the paper's measurements, linear in size (10/20/30/40 cm
-    /// → 2.1/4.25/6.3/8.5 m). Default: 20 cm.
-    #[arg(long, value_parser = parse_marker_size_m, conflicts_with = "range")]
-    pub marker_size: Option<f64>,
-    /// The markers' tracking range in metres, instead of --marker-size.
-    #[arg(long, value_parser = parse_range_m)]
-    pub range: Option<f64>,
-    /// Which placement goes into the bundle, the sheet and the pictures (the summary
-    /// always shows both, and the lower bound).
-    #[arg(long, value_enum, default_value_t = AlgorithmArg::Better)]
-    pub algorithm: AlgorithmArg,
-}
-
-impl Default for MarkerArgs {
-    fn default() -> Self {
-        Self {
-            markers: true,
-            marker_size: None,
-            range: None,
-            algorithm: AlgorithmArg::Better,
-        }
-    }
-}
-
-impl MarkerArgs {
-    /// `(range_m, marker_size_m)`: from --range, else --marker-size, else the
-    /// configured range (default: a 20 cm marker's 4.25 m).
-    pub fn range_and_size(&self, configured_range_m: f64) -> (f64, f64) {
-        match (self.range, self.marker_size) {
-            (Some(r), _) => (r, r / tracking_range_m(1.0)),
-            (None, Some(s)) => (tracking_range_m(s), s),
-            (None, None) => (
-                configured_range_m,
-                configured_range_m / tracking_range_m(1.0),
-            ),
-        }
-    }
-}
-
-/// `--algorithm` on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum AlgorithmArg {
-    /// Ours: greedy set cover on a denser candidate set, pruning and local search.
-    Better,
-    /// The paper's Algorithms 1–3.
-    Paper,
-}
-
-impl AlgorithmArg {
-    /// The library's name for it.
-    pub fn algorithm(self) -> Algorithm {
-        match self {
-            AlgorithmArg::Better => Algorithm::Better,
-            AlgorithmArg::Paper => Algorithm::Paper,
-        }
-    }
-}
-
-/// Parses a marker side: `20cm`, `200mm`, `0.2m` or a bare number of metres.
-pub fn parse_marker_size_m(text: &str) -> Result<f64, String> {
-    let t = text.trim().to_ascii_lowercase();
-    let (number, scale) = if let Some(n) = t.strip_suffix("mm") {
-        (n, 1e-3)
-    } else if let Some(n) = t.strip_suffix("cm") {
-        (n, 1e-2)
-    } else if let Some(n) = t.strip_suffix('m') {
-        (n, 1.0)
-    } else {
-        (t.as_str(), 1.0)
-    };
-    let v: f64 = number
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{text}` is not a length; write e.g. 20cm, 200mm or 0.2m"))?;
-    let m = v * scale;
-    if !(m.is_finite() && m > 0.0) {
-        return Err(format!("marker size `{text}` must be a positive length"));
-    }
-    if m > 2.0 {
-        return Err(format!(
-            "a marker of {m} m is implausible; did you mean {v}cm? (a bare number is metres)"
-        ));
-    }
-    Ok(m)
-}
-
-/// Parses a tracking range in metres (a positive number, `m` suffix allowed).
-pub fn parse_range_m(text: &str) -> Result<f64, String> {
-    let t = text.trim();
-    let t = t.strip_suffix('m').unwrap_or(t).trim();
-    match t.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!(
-            "range `{text}` must be a positive number of metres"
-        )),
-    }
-}
 
 /// Paper, better and the bound on one coverage problem, with what each stage took.
 pub struct PlacementRun {
@@ -171,22 +63,82 @@ impl PlacementRun {
             Algorithm::Better => &self.better,
         }
     }
+
+    /// Everything but the coverage problem (the largest structure of a run), for the
+    /// summary.
+    pub fn into_summary(self) -> PlacementSummary {
+        PlacementSummary {
+            candidates: self.problem.candidates.len(),
+            paper: self.paper,
+            better: self.better,
+            bound: self.bound,
+            bound_stats: self.bound_stats,
+            better_report: self.better_report,
+            paper_candidates: self.paper_candidates,
+            dense_candidates: self.dense_candidates,
+            paper_time: self.paper_time,
+            better_time: self.better_time,
+            bound_time: self.bound_time,
+            timings: self.timings,
+        }
+    }
 }
 
-/// Runs the paper's algorithm, ours and the lower bound (see [`PlacementRun`]).
-/// `progress` gets one step per stage (four).
+/// A [`PlacementRun`] without its coverage problem.
+pub struct PlacementSummary {
+    /// Candidates of the coverage problem (the paper's and the dense lattice).
+    pub candidates: usize,
+    /// The paper's placement, with the lower bound.
+    pub paper: Placement,
+    /// Our placement, with the lower bound.
+    pub better: Placement,
+    /// The lower bound.
+    pub bound: LowerBound,
+    /// What the bound computation did.
+    pub bound_stats: BoundStats,
+    /// What our search did.
+    pub better_report: BetterReport,
+    /// Candidates the paper's algorithm generated.
+    pub paper_candidates: usize,
+    /// Dense lattice candidates added to them.
+    pub dense_candidates: usize,
+    /// Wall time of the paper's algorithm.
+    pub paper_time: Duration,
+    /// Wall time of ours.
+    pub better_time: Duration,
+    /// Wall time of the bound.
+    pub bound_time: Duration,
+    /// Wall time per stage.
+    pub timings: Vec<(&'static str, Duration)>,
+}
+
+impl PlacementSummary {
+    /// The placement of an algorithm.
+    pub fn placement(&self, algorithm: Algorithm) -> &Placement {
+        match algorithm {
+            Algorithm::Paper => &self.paper,
+            Algorithm::Better => &self.better,
+        }
+    }
+}
+
+/// Runs the paper's algorithm, ours and the lower bound (see [`PlacementRun`]), as the
+/// stages [`Stage::Placement`] and [`Stage::LowerBound`].
 pub fn place_markers(
     grid: &OccupancyGrid,
     clearance: &ClearanceMap,
     cfg: &PlacementConfig,
-    progress: &indicatif::ProgressBar,
-) -> Result<PlacementRun, PlacementError> {
+    steps: &mut Steps<'_>,
+) -> Result<PlacementRun, PrepareError> {
     let mut timings = Vec::new();
 
     // One implementation of the union of candidates (the paper's, its markers and the
     // dense lattice) and of our search: `better::prepare`.
-    progress.set_message("placement: paper's algorithm, coverage, our algorithm");
-    let prep = better::prepare(grid, clearance, cfg)?;
+    steps.begin(Stage::Placement)?;
+    let prep = better::prepare(grid, clearance, cfg).map_err(|source| PrepareError::Placement {
+        label: "the map".to_owned(),
+        source,
+    })?;
     let r = &prep.report;
     let paper_time = Duration::from_secs_f64(r.paper_s);
     let coverage_time = Duration::from_secs_f64(r.coverage_s);
@@ -194,7 +146,6 @@ pub fn place_markers(
     timings.push(("paper (Alg. 1–3)", paper_time));
     timings.push(("coverage", coverage_time));
     timings.push(("better (search)", search_time));
-    progress.inc(3);
     let (paper_candidates, dense_candidates) = (r.paper_candidates, r.dense_candidates);
     let better_report = r.better.clone();
     let better::Preparation {
@@ -204,12 +155,11 @@ pub fn place_markers(
         ..
     } = prep;
 
-    progress.set_message("placement: lower bound");
+    steps.begin(Stage::LowerBound)?;
     let t = Instant::now();
     let (bound, bound_stats) = bound::lower_bound_report(&problem, cfg);
     let bound_time = t.elapsed();
     timings.push(("lower bound", bound_time));
-    progress.inc(1);
 
     paper_placement.lower_bound = Some(bound);
     better_placement.lower_bound = Some(bound);
@@ -258,8 +208,9 @@ pub struct MarkerPlan {
     pub timings: Vec<(&'static str, Duration)>,
 }
 
-/// Faces, association, audit, sheet and printable pages of the chosen placement.
-/// `progress` gets one step per stage (three).
+/// Faces, association, audit, sheet and printable pages of the chosen placement, as the
+/// stages [`Stage::Faces`], [`Stage::Association`], [`Stage::Audit`] and
+/// [`Stage::Printables`].
 #[allow(clippy::too_many_arguments)]
 pub fn marker_plan(
     grid: &OccupancyGrid,
@@ -269,10 +220,10 @@ pub fn marker_plan(
     placement: &Placement,
     cfg: &PlacementConfig,
     marker_size_m: f64,
-    progress: &indicatif::ProgressBar,
-) -> anyhow::Result<MarkerPlan> {
+    steps: &mut Steps<'_>,
+) -> Result<MarkerPlan, PrepareError> {
     let mut timings = Vec::new();
-    progress.set_message("faces and marker database");
+    steps.begin(Stage::Faces)?;
     let t = Instant::now();
     // The corridor test needs sight along the corridor of twice its width: never cap
     // the sight below the default (a 20 cm marker's range), even for short ranges.
@@ -282,21 +233,19 @@ pub fn marker_plan(
         sight_cap_m: cfg.range_m.max(defaults.sight_cap_m),
         ..defaults
     };
-    let db = faces::marker_db_for(grid, &placement.markers, &face_cfg)
-        .context("cannot give the cuboids their faces")?;
+    let db =
+        faces::marker_db_for(grid, &placement.markers, &face_cfg).map_err(PrepareError::Faces)?;
     timings.push(("faces", t.elapsed()));
-    progress.inc(1);
 
-    progress.set_message("association");
+    steps.begin(Stage::Association)?;
     let t = Instant::now();
     let association = association::associate(grid, graph, &db, cfg.range_m);
     let mut destinations = destinations.to_vec();
     let destination_markers =
         association::associate_destinations(grid, &db, cfg.range_m, &mut destinations);
     timings.push(("association", t.elapsed()));
-    progress.inc(1);
 
-    progress.set_message("hand-over audit");
+    steps.begin(Stage::Audit)?;
     let t = Instant::now();
     let audit_cfg = AuditConfig {
         range_m: cfg.range_m,
@@ -305,8 +254,8 @@ pub fn marker_plan(
     };
     let audit = audit::audit(grid, clearance, graph, &db, &audit_cfg);
     timings.push(("hand-over audit", t.elapsed()));
-    progress.inc(1);
 
+    steps.begin(Stage::Printables)?;
     let t = Instant::now();
     let sheet = PlacementSheet::new(&db, &destinations);
     let labels = print::face_labels(&db);
@@ -316,7 +265,7 @@ pub fn marker_plan(
     let (pages, pages_note) = match Page::smallest_iso_for(side_mm) {
         Some(page) => {
             let pages = print::sheet_svg(&db.dictionary, &labels, side_mm, page)
-                .context("cannot lay out the printable faces")?;
+                .map_err(PrepareError::Print)?;
             (
                 pages,
                 (page == Page::A3).then(|| "print the marker pages on A3 at 100 %".to_string()),
@@ -326,10 +275,14 @@ pub fn marker_plan(
             let pages = labels
                 .iter()
                 .map(|(id, label)| {
-                    print::face_svg(&db.dictionary, *id, side_mm, label)
-                        .with_context(|| format!("cannot draw face {id} of {}", db.dictionary))
+                    print::face_svg(&db.dictionary, *id, side_mm, label).ok_or_else(|| {
+                        PrepareError::FaceDrawing {
+                            aruco_id: *id,
+                            dictionary: db.dictionary.clone(),
+                        }
+                    })
                 })
-                .collect::<anyhow::Result<Vec<_>>>()?;
+                .collect::<Result<Vec<_>, _>>()?;
             (
                 pages,
                 Some(format!(
@@ -480,7 +433,7 @@ pub fn bound_text(bound: &LowerBound) -> String {
 }
 
 /// The placement part of the summary, line by line.
-pub fn summary_lines(run: &PlacementRun, plan: &MarkerPlan) -> Vec<String> {
+pub fn summary_lines(run: &PlacementSummary, plan: &MarkerPlan) -> Vec<String> {
     let mut out = Vec::new();
     let chosen = run.placement(plan.algorithm);
     let name = |a: Algorithm| match a {
@@ -491,7 +444,7 @@ pub fn summary_lines(run: &PlacementRun, plan: &MarkerPlan) -> Vec<String> {
         "range      {:.2} m (marker side {:.0} mm), {} candidates ({} paper + {} lattice)",
         plan.range_m,
         plan.marker_size_m * 1000.0,
-        run.problem.candidates.len(),
+        run.candidates,
         run.paper_candidates,
         run.dense_candidates
     ));
@@ -608,35 +561,4 @@ pub fn summary_lines(run: &PlacementRun, plan: &MarkerPlan) -> Vec<String> {
         out.push(format!("print      {note}"));
     }
     out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn marker_sizes_in_every_unit() {
-        for t in ["20cm", "200mm", "0.2m", "0.2", " 20 cm", "20CM"] {
-            let m = parse_marker_size_m(t).unwrap();
-            assert!((m - 0.2).abs() < 1e-12, "{t}: {m}");
-        }
-        assert!(parse_marker_size_m("20").unwrap_err().contains("20cm"));
-        assert!(parse_marker_size_m("abc").is_err());
-        assert!(parse_marker_size_m("-3cm").is_err());
-        assert_eq!(parse_range_m("4.25").unwrap(), 4.25);
-        assert_eq!(parse_range_m("4.25m").unwrap(), 4.25);
-        assert!(parse_range_m("0").is_err());
-    }
-
-    #[test]
-    fn range_from_size_or_range_or_default() {
-        let mut a = MarkerArgs::default();
-        assert!(a.markers);
-        let (r, s) = a.range_and_size(4.25);
-        assert!((r - 4.25).abs() < 1e-12 && (s - 0.2).abs() < 1e-12);
-        a.marker_size = Some(0.1);
-        assert!((a.range_and_size(4.25).0 - 2.125).abs() < 1e-12);
-        a.range = Some(6.0);
-        assert_eq!(a.range_and_size(4.25).0, 6.0);
-    }
 }

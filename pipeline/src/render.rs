@@ -4,9 +4,6 @@
 //! white, occupied black, unknown grey) and north up (grid row 0 at the bottom of the
 //! picture).
 
-use std::path::Path;
-
-use anyhow::Context;
 use nalgebra::Point2;
 use waymark_maps::graph::PathGraph;
 use waymark_maps::grid::{Cell, OCCUPIED_MIN, OccupancyGrid, is_free_value};
@@ -236,39 +233,81 @@ impl<'g> Canvas<'g> {
     }
 
     /// The picture as PNG bytes.
-    pub fn encode_png(&self) -> anyhow::Result<Vec<u8>> {
+    pub fn encode_png(&self) -> Result<Vec<u8>, PictureError> {
         encode_rgb_png(&self.pixels, self.width, self.height)
-    }
-
-    /// Writes the picture as a PNG, atomically (temp file + rename).
-    pub fn save_png(&self, path: &Path) -> anyhow::Result<()> {
-        let bytes = self
-            .encode_png()
-            .with_context(|| format!("cannot encode picture {}", path.display()))?;
-        crate::plan::write_atomic(path, &bytes)
     }
 
     /// Size of the picture in pixels.
     pub fn size(&self) -> (usize, usize) {
         (self.width, self.height)
     }
+
+    /// The finished picture, as data (no longer tied to the grid).
+    pub fn into_picture(self) -> Picture {
+        Picture {
+            width: self.width,
+            height: self.height,
+            rgb: self.pixels,
+        }
+    }
+}
+
+/// A finished picture: 8-bit RGB pixels, rows top first. Front-ends encode it
+/// ([`Picture::encode_png`]) and write it, or upload it as a texture.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Picture {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// `width × height × 3` bytes, red green blue, rows top first.
+    pub rgb: Vec<u8>,
+}
+
+impl Picture {
+    /// The picture as PNG bytes.
+    pub fn encode_png(&self) -> Result<Vec<u8>, PictureError> {
+        encode_rgb_png(&self.rgb, self.width, self.height)
+    }
+}
+
+/// Why a picture could not be encoded.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PictureError {
+    /// The pixel buffer does not match the size (a bug of the caller; retrying does not
+    /// help).
+    #[error("{bytes} bytes are not a {width} × {height} RGB picture")]
+    Size {
+        /// Bytes given.
+        bytes: usize,
+        /// Width asked for.
+        width: usize,
+        /// Height asked for.
+        height: usize,
+    },
+    /// The PNG encoder failed (the picture is too large for PNG; retrying does not help).
+    #[error("cannot encode the picture as PNG")]
+    Png(#[source] png::EncodingError),
 }
 
 /// Encodes 8-bit RGB pixels (rows top first) as PNG bytes.
-pub fn encode_rgb_png(pixels: &[u8], width: usize, height: usize) -> anyhow::Result<Vec<u8>> {
-    anyhow::ensure!(
-        pixels.len() == width * height * 3,
-        "{} bytes are not a {width} × {height} RGB picture",
-        pixels.len()
-    );
+pub fn encode_rgb_png(pixels: &[u8], width: usize, height: usize) -> Result<Vec<u8>, PictureError> {
+    if pixels.len() != width * height * 3 {
+        return Err(PictureError::Size {
+            bytes: pixels.len(),
+            width,
+            height,
+        });
+    }
     let mut bytes = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut bytes, width as u32, height as u32);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header()?;
-        writer.write_image_data(pixels)?;
-        writer.finish()?;
+        let mut writer = enc.write_header().map_err(PictureError::Png)?;
+        writer.write_image_data(pixels).map_err(PictureError::Png)?;
+        writer.finish().map_err(PictureError::Png)?;
     }
     Ok(bytes)
 }
@@ -321,10 +360,8 @@ mod tests {
         assert_eq!(c.size(), (20, 10));
         // The top-left pixel of the picture is the occupied cell.
         assert_eq!(&c.pixels[0..3], &[0, 0, 0]);
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("x.png");
-        c.save_png(&p).unwrap();
-        assert!(std::fs::metadata(&p).unwrap().len() > 50);
+        let png = c.into_picture().encode_png().unwrap();
+        assert!(png.len() > 50 && png.starts_with(b"\x89PNG"));
     }
 
     #[test]

@@ -1,0 +1,181 @@
+//! Which building `demo` and `guide` run on, and the simulated world made from it.
+//!
+//! `--bundle FILE` reads a bundle written by `waymark plan`; `--map NAME` loads one
+//! through the configured map store (`[map_store]`); neither: the embedded demo
+//! building. The simulated world — walls for the walker, cuboids for the sim localizer
+//! and the rendered camera — is the bundle's own grid and markers, so any prepared
+//! building can be walked in simulation. `--from` names where the wearer starts.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use waymark_backends::localizer::{Blackout, Localizer, LocalizerConfig};
+use waymark_backends::sim::walker::Walker;
+use waymark_backends::sim::world::SimContext;
+use waymark_maps::bundle::MapBundle;
+use waymark_pipeline::drive::DriveOptions;
+use waymark_pipeline::session::{NavigationSession, SessionConfig};
+use waymark_pipeline::site::{self, StartAt};
+
+use crate::config::Config;
+
+/// The building and the start, shared by `waymark demo` and `waymark guide`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct SiteArgs {
+    /// A prepared bundle (`NAME.waymark.json`, as `waymark plan` writes it). Default: the
+    /// embedded demo building.
+    #[arg(long, value_name = "FILE", conflicts_with = "map")]
+    pub bundle: Option<PathBuf>,
+    /// A bundle by name from the configured map store (`[map_store]`; `waymark plan
+    /// --store` puts one there).
+    #[arg(long, value_name = "NAME")]
+    pub map: Option<String>,
+    /// Where the simulated wearer starts: a destination's name or id (standing at its
+    /// approach point, facing out), or `X,Y[,HEADING]` in metres and degrees (0 = east,
+    /// 90 = north; without a heading, along the nearest path). Default: the first
+    /// destination; on the demo building the south end of the cross corridor, facing
+    /// north.
+    #[arg(
+        long,
+        alias = "start",
+        value_name = "PLACE|X,Y[,HEADING]",
+        allow_hyphen_values = true
+    )]
+    pub from: Option<String>,
+}
+
+/// A loaded building.
+pub struct Site {
+    /// The bundle.
+    pub bundle: MapBundle,
+    /// How messages name it (`the demo building`, a path, `willow from the map store`).
+    pub label: String,
+    /// True for the embedded demo building.
+    pub demo: bool,
+}
+
+impl SiteArgs {
+    /// Loads the bundle the arguments name.
+    pub fn load(&self, cfg: &Config) -> anyhow::Result<Site> {
+        if let Some(path) = &self.bundle {
+            let bytes = std::fs::read(path)
+                .with_context(|| format!("cannot read the map bundle {}", path.display()))?;
+            let bundle = MapBundle::from_json_bytes(&bytes)
+                .with_context(|| format!("cannot use the map bundle {}", path.display()))?;
+            return Ok(Site {
+                bundle,
+                label: path.display().to_string(),
+                demo: false,
+            });
+        }
+        if let Some(name) = &self.map {
+            let store = cfg
+                .map_store
+                .open()
+                .context("cannot open the map store ([map_store] in the configuration)")?;
+            let bundle = store
+                .load(name)
+                .with_context(|| format!("cannot load the map {name:?} from the map store"))?;
+            return Ok(Site {
+                bundle,
+                label: format!("{name} (map store)"),
+                demo: false,
+            });
+        }
+        Ok(Site {
+            bundle: site::demo_bundle(&cfg.skeleton),
+            label: "the demo building".to_string(),
+            demo: true,
+        })
+    }
+}
+
+/// Everything a simulated walk needs: the session, the world, the walker, the localizer.
+pub struct SimWalk {
+    /// The building.
+    pub site: Site,
+    /// The session over its bundle.
+    pub session: NavigationSession,
+    /// The walker, standing at the start.
+    pub walker: Walker,
+    /// The localizer over the simulated world (or the rig's, from the configuration).
+    pub localizer: Box<dyn Localizer>,
+    /// The loop's settings.
+    pub options: DriveOptions,
+}
+
+/// The session settings of the configuration.
+pub fn session_config(cfg: &Config) -> SessionConfig {
+    SessionConfig {
+        dialog: cfg.dialog.clone(),
+        planner: cfg.planner,
+        queue: cfg.voice.queue.clone(),
+    }
+}
+
+/// Assembles a simulated walk on the building `args` names: the world is the bundle's
+/// grid and markers; the localizer is `[localizer]`'s (sim by default, with `blackout`
+/// added; the `aruco` localizer gets the bundle's marker database).
+pub fn sim_walk(
+    cfg: &Config,
+    args: &SiteArgs,
+    seed: u64,
+    blackout: Option<Blackout>,
+    max_time_s: f64,
+) -> anyhow::Result<SimWalk> {
+    let site = args.load(cfg)?;
+    let start: StartAt = args.from.as_deref().unwrap_or("").parse()?;
+    let start = site::start_pose(&site.bundle, &start, site.demo)
+        .with_context(|| format!("cannot start the walk on {}", site.label))?;
+    let ctx: SimContext = site::sim_context(&site.bundle, start);
+    let mut walker_cfg = cfg.walker.clone();
+    walker_cfg.seed = walker_cfg.seed.wrapping_add(seed);
+    let walker = Walker::new(ctx.world.clone(), ctx.body.clone(), walker_cfg);
+    let mut loc_cfg = cfg.localizer.clone();
+    if let LocalizerConfig::Sim(c) = &mut loc_cfg {
+        c.seed = c.seed.wrapping_add(seed);
+        c.blackouts.extend(blackout);
+    }
+    let localizer = loc_cfg
+        .open_with(
+            Some(&ctx),
+            Some(site.bundle.markers.clone()),
+            waymark_maps::survey::RigGeometry::default(),
+        )
+        .context("cannot start the localizer")?;
+    let session = NavigationSession::new(&site.bundle, &session_config(cfg));
+    Ok(SimWalk {
+        site,
+        session,
+        walker,
+        localizer,
+        options: DriveOptions {
+            max_time_s,
+            stale_after_s: cfg.dialog.stale_after_s,
+            ..DriveOptions::default()
+        },
+    })
+}
+
+/// Parses `--blackout START:END` (seconds) or `none`.
+pub fn parse_blackout(s: &str) -> anyhow::Result<Option<Blackout>> {
+    if s.eq_ignore_ascii_case("none") || s.is_empty() {
+        return Ok(None);
+    }
+    let (a, b) = s
+        .split_once(':')
+        .with_context(|| format!("--blackout is START:END in seconds or `none`, got `{s}`"))?;
+    let start_s: f64 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("--blackout start `{a}` is not a number"))?;
+    let end_s: f64 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("--blackout end `{b}` is not a number"))?;
+    if !(start_s.is_finite() && end_s.is_finite() && start_s < end_s) {
+        anyhow::bail!("--blackout needs START < END, got `{s}`");
+    }
+    Ok(Some(Blackout { start_s, end_s }))
+}

@@ -1,0 +1,790 @@
+//! The one loop that runs a [`NavigationSession`]: the localizer's poses, the wearer's
+//! words and the clock in; prompts out to a speech output; and, in simulation, a walker
+//! that obeys what it hears.
+//!
+//! ```text
+//!  Localizer ──poses──┐                       ┌──► Mouth (text, WAV files, speaker)
+//!  Ears (script, typed ├─► NavigationSession ─┤
+//!   lines, or audio →  │   (dialog, planner,  └──► walker obeys (simulation)
+//!   endpointer → ASR) ─┘    queue, phrasing)
+//! ```
+//!
+//! Every front-end that guides someone runs this loop — `waymark demo` (scripted or typed
+//! wearer, text out, simulated world), `waymark guide` (WAV or microphone in, prompt WAVs
+//! or a speaker out), and later the console's route preview and the rig — with different
+//! [`Ears`] and [`Mouth`]. The loop steps a clock of [`DriveOptions::step_s`]: the audio's
+//! clock when the ears read a microphone (a read blocks until the samples arrived), a
+//! simulated one otherwise, paced to the wall clock when [`DriveOptions::realtime`].
+//!
+//! The transcript ([`Entry`]) records everything heard, said, cut off and dropped, with
+//! times; [`Journey`] is what happened, for tests and pictures. The loop also keeps its
+//! own record of pose freshness (the stamp of the newest pose the localizer delivered), an
+//! oracle independent of the dialog's, so tests can check that no movement prompt was
+//! ever said on a stale pose.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::Point2;
+use waymark_backends::localizer::{Localizer, LocalizerError, LocalizerStatus};
+use waymark_backends::sim::walker::{Walker, WalkerCommand};
+use waymark_maps::pose::{Pose2, position};
+use waymark_maps::route::Route;
+use waymark_voice::asr::{AsrError, Heard, Recognizer};
+use waymark_voice::prompt::{Motion, Prompt};
+use waymark_voice::vad::{Endpointer, VadEvent};
+
+use crate::session::{Input, NavigationSession, Output, Utterance};
+
+/// Something the wearer said, as the loop hands it to the session.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Said {
+    /// What was heard (empty and confidence 0 when the recognizer rejected it).
+    pub heard: Heard,
+    /// When the speech started and ended, seconds (audio only).
+    pub speech_s: Option<(f64, f64)>,
+    /// Wall time of the recognizer's final decoding step, milliseconds (audio only).
+    pub decode_ms: Option<f64>,
+}
+
+/// Why the loop stopped with an error.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DriveError {
+    /// The localizer failed (a device stopped); the source says which.
+    #[error("the localizer failed")]
+    Localizer(#[source] LocalizerError),
+    /// The recognizer failed.
+    #[error("the speech recognizer failed")]
+    Recognizer(#[source] AsrError),
+    /// The source of the wearer's words failed (a microphone vanished …).
+    #[error("the wearer's input failed")]
+    Ears(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// The speech output failed.
+    #[error("the speech output failed")]
+    Mouth(#[source] Box<dyn std::error::Error + Send + Sync>),
+}
+
+/// Where the wearer's words come from.
+pub trait Ears {
+    /// What the wearer said up to `now_s`; called once per step of `dt_s` seconds.
+    fn listen(&mut self, now_s: f64, dt_s: f64) -> Result<Vec<Said>, DriveError>;
+
+    /// waymark asked the wearer something, finishing the question at `done_s` (a
+    /// scripted wearer answers it after a pause).
+    fn asked(&mut self, _done_s: f64) {}
+
+    /// True once no more words will come (end of typed input): the loop ends.
+    fn closed(&self) -> bool {
+        false
+    }
+}
+
+/// A prompt that started playing.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Started {
+    /// The file it was written to, if the output writes files.
+    pub file: Option<String>,
+    /// How long it plays, seconds, if the output knows.
+    pub duration_s: Option<f64>,
+}
+
+/// Where prompts go.
+pub trait Mouth {
+    /// Starts saying `u` at `now_s`.
+    fn start(&mut self, now_s: f64, u: &Utterance) -> Result<Started, DriveError>;
+    /// Cuts off what plays.
+    fn stop(&mut self, now_s: f64) -> Result<(), DriveError>;
+    /// True while the prompt last started still plays at `now_s`.
+    fn speaking(&mut self, now_s: f64) -> bool;
+}
+
+/// A scripted wearer: answers given in order whenever waymark asks something (after a
+/// pause), and lines said at given times.
+#[derive(Clone, Debug, Default)]
+pub struct ScriptedWearer {
+    answers: std::collections::VecDeque<String>,
+    /// Timed lines, latest first (popped from the end).
+    timed: Vec<(f64, String)>,
+    due: Option<(f64, String)>,
+    /// Seconds between a question and its answer.
+    pub pause_s: f64,
+}
+
+/// A script line `@SECONDS TEXT` that is not well formed.
+#[derive(Debug, thiserror::Error)]
+#[error("a timed line is `@SECONDS TEXT` with a number of seconds, got `{0}`")]
+pub struct ScriptError(pub String);
+
+impl ScriptedWearer {
+    /// A wearer saying `lines` in order when asked; `@SECONDS TEXT` says TEXT at that time.
+    pub fn new(lines: &[String]) -> Result<Self, ScriptError> {
+        let mut w = Self {
+            pause_s: 1.0,
+            ..Self::default()
+        };
+        for l in lines {
+            if let Some(rest) = l.strip_prefix('@') {
+                let (t, text) = rest.split_once(' ').ok_or_else(|| ScriptError(l.clone()))?;
+                let t: f64 = t.parse().map_err(|_| ScriptError(l.clone()))?;
+                if !t.is_finite() {
+                    return Err(ScriptError(l.clone()));
+                }
+                w.timed.push((t, text.trim().to_string()));
+            } else {
+                w.answers.push_back(l.trim().to_string());
+            }
+        }
+        w.timed.sort_by(|a, b| b.0.total_cmp(&a.0));
+        Ok(w)
+    }
+}
+
+impl Ears for ScriptedWearer {
+    fn listen(&mut self, now_s: f64, _dt_s: f64) -> Result<Vec<Said>, DriveError> {
+        let mut out = Vec::new();
+        let said = |text: String| Said {
+            heard: Heard {
+                text,
+                confidence: 1.0,
+            },
+            speech_s: None,
+            decode_ms: None,
+        };
+        if self.due.as_ref().is_some_and(|(t, _)| *t <= now_s)
+            && let Some((_, text)) = self.due.take()
+        {
+            out.push(said(text));
+        }
+        while self.timed.last().is_some_and(|(t, _)| *t <= now_s) {
+            if let Some((_, text)) = self.timed.pop() {
+                out.push(said(text));
+            }
+        }
+        Ok(out)
+    }
+
+    fn asked(&mut self, done_s: f64) {
+        if self.due.is_none()
+            && let Some(a) = self.answers.pop_front()
+        {
+            self.due = Some((done_s + self.pause_s, a));
+        }
+    }
+}
+
+/// Typed lines from a channel (fed by a thread reading a terminal); closed when the
+/// sender is dropped.
+pub struct TypedWearer {
+    rx: std::sync::mpsc::Receiver<String>,
+    closed: bool,
+}
+
+impl TypedWearer {
+    /// Lines from `rx`.
+    pub fn new(rx: std::sync::mpsc::Receiver<String>) -> Self {
+        Self { rx, closed: false }
+    }
+}
+
+impl Ears for TypedWearer {
+    fn listen(&mut self, _now_s: f64, _dt_s: f64) -> Result<Vec<Said>, DriveError> {
+        let mut out = Vec::new();
+        loop {
+            match self.rx.try_recv() {
+                Ok(text) => out.push(Said {
+                    heard: Heard {
+                        text,
+                        confidence: 1.0,
+                    },
+                    speech_s: None,
+                    decode_ms: None,
+                }),
+                Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                    self.closed = true;
+                    break;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn closed(&self) -> bool {
+        self.closed
+    }
+}
+
+/// Where the wearer's audio comes from, 16 kHz mono.
+pub trait AudioSource {
+    /// Exactly `n` samples (blocking until they arrived, for a live device); `None` when
+    /// the source has ended for good.
+    fn read(
+        &mut self,
+        n: usize,
+    ) -> Result<Option<Vec<i16>>, Box<dyn std::error::Error + Send + Sync>>;
+}
+
+/// Audio in: the endpointer finds utterances, the recognizer decodes them while they are
+/// spoken.
+pub struct AudioEars {
+    source: Box<dyn AudioSource>,
+    endpointer: Endpointer,
+    recognizer: Box<dyn Recognizer>,
+    in_utterance: bool,
+    ended: bool,
+}
+
+impl AudioEars {
+    /// Ears on `source` with this endpointer and recognizer.
+    pub fn new(
+        source: Box<dyn AudioSource>,
+        endpointer: Endpointer,
+        recognizer: Box<dyn Recognizer>,
+    ) -> Self {
+        Self {
+            source,
+            endpointer,
+            recognizer,
+            in_utterance: false,
+            ended: false,
+        }
+    }
+}
+
+impl Ears for AudioEars {
+    fn listen(&mut self, _now_s: f64, dt_s: f64) -> Result<Vec<Said>, DriveError> {
+        let n = (dt_s * f64::from(waymark_voice::audio::RATE_HZ)).round() as usize;
+        let Some(samples) = self.source.read(n).map_err(DriveError::Ears)? else {
+            self.ended = true;
+            return Ok(Vec::new());
+        };
+        let mut out = Vec::new();
+        for ev in self.endpointer.push(&samples) {
+            match ev {
+                VadEvent::Started { .. } => {
+                    self.recognizer.begin().map_err(DriveError::Recognizer)?;
+                    self.in_utterance = true;
+                }
+                VadEvent::Audio(a) => {
+                    if self.in_utterance {
+                        self.recognizer.feed(&a).map_err(DriveError::Recognizer)?;
+                    }
+                }
+                VadEvent::Discarded => {
+                    if self.in_utterance {
+                        let _ = self.recognizer.end().map_err(DriveError::Recognizer)?;
+                    }
+                    self.in_utterance = false;
+                }
+                VadEvent::Ended {
+                    start_s,
+                    speech_end_s,
+                    ..
+                } => {
+                    self.in_utterance = false;
+                    let t0 = Instant::now();
+                    let heard = self.recognizer.end().map_err(DriveError::Recognizer)?;
+                    out.push(Said {
+                        heard,
+                        speech_s: Some((start_s, speech_end_s)),
+                        decode_ms: Some(t0.elapsed().as_secs_f64() * 1e3),
+                    });
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    fn closed(&self) -> bool {
+        self.ended
+    }
+}
+
+/// Prompts as text: each "plays" for the time a voice at `rate_wpm` would take (plus a
+/// short tail), on the loop's clock.
+#[derive(Clone, Debug)]
+pub struct TextMouth {
+    /// Speaking rate, words per minute.
+    pub rate_wpm: f64,
+    ends_s: f64,
+}
+
+impl TextMouth {
+    /// A text output at `rate_wpm` words per minute.
+    pub fn new(rate_wpm: f64) -> Self {
+        Self {
+            rate_wpm: if rate_wpm.is_finite() && rate_wpm > 0.0 {
+                rate_wpm
+            } else {
+                160.0
+            },
+            ends_s: f64::NEG_INFINITY,
+        }
+    }
+
+    /// How long `text` takes to say, seconds.
+    pub fn duration_s(&self, text: &str) -> f64 {
+        let words = text.split_whitespace().count().max(1) as f64;
+        words * 60.0 / self.rate_wpm + 0.2
+    }
+}
+
+impl Mouth for TextMouth {
+    fn start(&mut self, now_s: f64, u: &Utterance) -> Result<Started, DriveError> {
+        let d = self.duration_s(&u.spoken);
+        self.ends_s = now_s + d;
+        Ok(Started {
+            file: None,
+            duration_s: Some(d),
+        })
+    }
+
+    fn stop(&mut self, now_s: f64) -> Result<(), DriveError> {
+        self.ends_s = self.ends_s.min(now_s);
+        Ok(())
+    }
+
+    fn speaking(&mut self, now_s: f64) -> bool {
+        now_s < self.ends_s
+    }
+}
+
+/// A live speaker (speech-dispatcher, or cpal playback of a synthesizer): it knows when it
+/// has finished.
+pub struct SpeakerMouth(pub Box<dyn waymark_voice::speech::Speaker>);
+
+impl Mouth for SpeakerMouth {
+    fn start(&mut self, _now_s: f64, u: &Utterance) -> Result<Started, DriveError> {
+        self.0
+            .speak(&u.spoken)
+            .map_err(|e| DriveError::Mouth(Box::new(e)))?;
+        Ok(Started::default())
+    }
+
+    fn stop(&mut self, _now_s: f64) -> Result<(), DriveError> {
+        self.0.stop().map_err(|e| DriveError::Mouth(Box::new(e)))
+    }
+
+    fn speaking(&mut self, _now_s: f64) -> bool {
+        self.0.is_speaking()
+    }
+}
+
+/// One line of the transcript.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Entry {
+    /// The wearer's words reached the session.
+    Heard {
+        /// When, seconds.
+        t_s: f64,
+        /// What.
+        said: Said,
+    },
+    /// A prompt started playing.
+    Said {
+        /// When, seconds.
+        t_s: f64,
+        /// The prompt's words as displayed.
+        text: String,
+        /// The words synthesised (numbers spelled as said).
+        spoken: String,
+        /// The file it was written to, if any.
+        file: Option<String>,
+        /// How long it plays, seconds, if known.
+        duration_s: Option<f64>,
+    },
+    /// A prompt was cut off.
+    Cut {
+        /// When, seconds.
+        t_s: f64,
+        /// Its words.
+        text: String,
+        /// Why.
+        reason: &'static str,
+    },
+    /// A prompt was never said.
+    Dropped {
+        /// When, seconds.
+        t_s: f64,
+        /// Its words.
+        text: String,
+        /// Why.
+        reason: &'static str,
+    },
+    /// A note from the loop (not spoken): the localizer lost or found a marker, a route.
+    Note {
+        /// When, seconds.
+        t_s: f64,
+        /// What.
+        text: String,
+    },
+}
+
+impl Entry {
+    /// When it happened, seconds.
+    pub fn t_s(&self) -> f64 {
+        match self {
+            Entry::Heard { t_s, .. }
+            | Entry::Said { t_s, .. }
+            | Entry::Cut { t_s, .. }
+            | Entry::Dropped { t_s, .. }
+            | Entry::Note { t_s, .. } => *t_s,
+        }
+    }
+}
+
+impl std::fmt::Display for Entry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Entry::Heard { t_s, said } => {
+                let h = &said.heard;
+                match (said.speech_s, said.decode_ms) {
+                    (Some((a, b)), Some(ms)) => {
+                        let what = if h.rejected() { "rejected" } else { "heard   " };
+                        write!(
+                            f,
+                            "[{t_s:7.2} s] {what}: {:?} (confidence {:.2}; speech {a:.2}–{b:.2} s; decoded in {ms:.0} ms)",
+                            h.text, h.confidence
+                        )
+                    }
+                    _ => write!(f, "[{t_s:7.2} s] wearer  : {}", h.text),
+                }
+            }
+            Entry::Said {
+                t_s,
+                text,
+                file,
+                duration_s,
+                ..
+            } => match (file, duration_s) {
+                (Some(name), Some(d)) => {
+                    write!(f, "[{t_s:7.2} s] said    : {text} ({name}, {d:.1} s)")
+                }
+                _ => write!(f, "[{t_s:7.2} s] said    : {text}"),
+            },
+            Entry::Cut { t_s, text, reason } => {
+                write!(f, "[{t_s:7.2} s] cut off : {text} ({reason})")
+            }
+            Entry::Dropped { t_s, text, reason } => {
+                write!(f, "[{t_s:7.2} s] dropped : {text} ({reason})")
+            }
+            Entry::Note { t_s, text } => write!(f, "[{t_s:7.2} s]   (sim) : {text}"),
+        }
+    }
+}
+
+/// The reply latency of one accepted utterance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Latency {
+    /// From the end of speech to the endpoint decision (the hangover), milliseconds.
+    pub endpoint_ms: f64,
+    /// Decoding, dialog, phrasing and the start of the reply, wall milliseconds.
+    pub compute_ms: f64,
+}
+
+impl Latency {
+    /// End of speech to the start of the reply, milliseconds.
+    pub fn total_ms(&self) -> f64 {
+        self.endpoint_ms + self.compute_ms
+    }
+}
+
+/// How the loop runs.
+#[derive(Clone, Debug)]
+pub struct DriveOptions {
+    /// The clock's step, seconds (0.01: one endpointer frame).
+    pub step_s: f64,
+    /// Give up after this much time, seconds.
+    pub max_time_s: f64,
+    /// Pace the clock to the wall clock (typed input; a microphone paces itself).
+    pub realtime: bool,
+    /// The staleness limit of the loop's own freshness record (the dialog's
+    /// `stale_after_s`), seconds.
+    pub stale_after_s: f64,
+}
+
+impl Default for DriveOptions {
+    fn default() -> Self {
+        Self {
+            step_s: 0.01,
+            max_time_s: 300.0,
+            realtime: false,
+            stale_after_s: 0.5,
+        }
+    }
+}
+
+/// What happened in a run.
+#[derive(Clone, Debug, Default)]
+pub struct Journey {
+    /// Every line, in order.
+    pub entries: Vec<Entry>,
+    /// Every prompt said, with its time and whether the newest pose the localizer had
+    /// delivered was fresh then (the loop's own record, not the dialog's).
+    pub prompts: Vec<(f64, Prompt, bool)>,
+    /// True when the arrival prompt was said.
+    pub arrived: bool,
+    /// The destination of the last route.
+    pub destination_id: Option<String>,
+    /// The last route.
+    pub route: Option<Route>,
+    /// Time at the end, seconds.
+    pub duration_s: f64,
+    /// The walker's true track (simulation only).
+    pub track: Vec<Pose2>,
+    /// How often the walker bumped into a wall (simulation only).
+    pub bumps: u32,
+    /// Latencies of the replies that started at once after an accepted utterance.
+    pub latencies: Vec<Latency>,
+}
+
+impl Journey {
+    /// Length of the walked track, metres.
+    pub fn walked_m(&self) -> f64 {
+        self.track
+            .windows(2)
+            .map(|w| (position(&w[1]) - position(&w[0])).norm())
+            .sum()
+    }
+
+    /// The texts said, in order.
+    pub fn said(&self) -> Vec<&str> {
+        self.entries
+            .iter()
+            .filter_map(|e| match e {
+                Entry::Said { text, .. } => Some(text.as_str()),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+/// The parts of one run.
+pub struct Drive<'a> {
+    /// The session.
+    pub session: NavigationSession,
+    /// Where poses come from.
+    pub localizer: Box<dyn Localizer>,
+    /// The simulated wearer's body, when the world is simulated: it obeys every prompt
+    /// when it starts playing.
+    pub walker: Option<Walker>,
+    /// Where the wearer's words come from.
+    pub ears: &'a mut dyn Ears,
+    /// Where prompts go.
+    pub mouth: &'a mut dyn Mouth,
+    /// How the loop runs.
+    pub options: DriveOptions,
+    /// Called with every transcript line as it happens (printing live).
+    pub on_entry: Option<&'a mut dyn FnMut(&Entry)>,
+}
+
+fn walker_command(m: Motion) -> WalkerCommand {
+    match m {
+        Motion::TurnLeft => WalkerCommand::TurnLeft,
+        Motion::TurnRight => WalkerCommand::TurnRight,
+        Motion::Walk => WalkerCommand::Walk,
+        Motion::Halt => WalkerCommand::Halt,
+    }
+}
+
+struct Run<'a> {
+    d: Drive<'a>,
+    j: Journey,
+    now_s: f64,
+    last_stamp_s: Option<f64>,
+    tracking: bool,
+    arrival_playing: bool,
+    arrival_played: bool,
+    /// (endpoint ms, compute ms so far, wall start) of the utterance waiting for a reply.
+    pending_latency: Option<(f64, Instant)>,
+}
+
+impl Run<'_> {
+    fn log(&mut self, e: Entry) {
+        if let Some(f) = self.d.on_entry.as_mut() {
+            f(&e);
+        }
+        self.j.entries.push(e);
+    }
+
+    fn fresh(&self) -> bool {
+        self.last_stamp_s
+            .is_some_and(|s| s <= self.now_s && self.now_s - s <= self.d.options.stale_after_s)
+    }
+
+    fn act(&mut self, outputs: Vec<Output>) -> Result<(), DriveError> {
+        let now = self.now_s;
+        for o in outputs {
+            match o {
+                Output::Say(u) => {
+                    let started = self.d.mouth.start(now, &u)?;
+                    if let Some((endpoint_ms, t0)) = self.pending_latency.take() {
+                        self.j.latencies.push(Latency {
+                            endpoint_ms,
+                            compute_ms: t0.elapsed().as_secs_f64() * 1e3,
+                        });
+                    }
+                    let fresh = self.fresh();
+                    self.j.prompts.push((now, u.prompt.clone(), fresh));
+                    if let Some(w) = self.d.walker.as_mut()
+                        && let Some(m) = u.prompt.motion()
+                    {
+                        w.command(walker_command(m), now);
+                    }
+                    if u.prompt.expects_answer() {
+                        // A scripted wearer answers once the question has been said.
+                        self.d.ears.asked(now + started.duration_s.unwrap_or(0.0));
+                    }
+                    self.arrival_playing = u.prompt.is_arrival();
+                    self.j.arrived |= self.arrival_playing;
+                    self.log(Entry::Said {
+                        t_s: now,
+                        text: u.text,
+                        spoken: u.spoken,
+                        file: started.file,
+                        duration_s: started.duration_s,
+                    });
+                }
+                Output::Cut { text, reason } => {
+                    self.d.mouth.stop(now)?;
+                    self.arrival_playing = false;
+                    self.log(Entry::Cut {
+                        t_s: now,
+                        text,
+                        reason: reason.words(),
+                    });
+                }
+                Output::Dropped { text, reason } => self.log(Entry::Dropped {
+                    t_s: now,
+                    text,
+                    reason: reason.words(),
+                }),
+                Output::PointTurret(request) => {
+                    tracing::debug!(?request, "turret request");
+                }
+                Output::Routed(planned) => {
+                    let text = format!(
+                        "route to {}: {:.1} m, {} waypoints",
+                        planned.destination_id,
+                        planned.route.length_m,
+                        planned.route.waypoints.len()
+                    );
+                    self.j.destination_id = Some(planned.destination_id);
+                    self.j.route = Some(planned.route);
+                    self.log(Entry::Note { t_s: now, text });
+                }
+                Output::Finished => {}
+            }
+        }
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<(), DriveError> {
+        let dt = self.d.options.step_s;
+        self.now_s += dt;
+        let now = self.now_s;
+        if let Some(w) = self.d.walker.as_mut() {
+            w.step(dt, now);
+        }
+        match self.d.localizer.poll(now).map_err(DriveError::Localizer)? {
+            Some(est) => {
+                if !self.tracking {
+                    self.tracking = true;
+                    self.log(Entry::Note {
+                        t_s: now,
+                        text: "marker in view".into(),
+                    });
+                }
+                self.last_stamp_s = Some(est.stamp_s);
+                let out = self.d.session.handle(now, Input::Pose(est));
+                self.act(out)?;
+            }
+            None => {
+                if self.tracking
+                    && matches!(self.d.localizer.status(), LocalizerStatus::Searching { .. })
+                {
+                    self.tracking = false;
+                    self.log(Entry::Note {
+                        t_s: now,
+                        text: "no marker in view".into(),
+                    });
+                    let out = self.d.session.handle(now, Input::PoseLost);
+                    self.act(out)?;
+                }
+            }
+        }
+        for said in self.d.ears.listen(now, dt)? {
+            let endpoint_ms = said
+                .speech_s
+                .map_or(0.0, |(_, end)| (now - end).max(0.0) * 1e3);
+            let t0 = Instant::now() - Duration::from_secs_f64(said.decode_ms.unwrap_or(0.0) / 1e3);
+            let (text, confidence) = (said.heard.text.clone(), said.heard.confidence);
+            let accepted = self.d.session.dialog().acts_on(confidence) && !said.heard.rejected();
+            self.log(Entry::Heard { t_s: now, said });
+            let out = self
+                .d
+                .session
+                .handle(now, Input::Heard { text, confidence });
+            self.act(out)?;
+            self.pending_latency = accepted.then_some((endpoint_ms, t0));
+        }
+        let speaking = self.d.mouth.speaking(now);
+        if !speaking && self.arrival_playing {
+            self.arrival_playing = false;
+            self.arrival_played = true;
+        }
+        let out = self.d.session.handle(now, Input::Tick { speaking });
+        self.act(out)?;
+        if self.pending_latency.is_some() && self.d.mouth.speaking(now) {
+            // The reply waits behind a prompt already playing: not a latency sample.
+            self.pending_latency = None;
+        }
+        Ok(())
+    }
+}
+
+impl Drive<'_> {
+    /// Runs until the arrival prompt has played, the ears close, or the time limit.
+    pub fn run(self) -> Result<Journey, DriveError> {
+        let mut r = Run {
+            d: self,
+            j: Journey::default(),
+            now_s: 0.0,
+            last_stamp_s: None,
+            tracking: false,
+            arrival_playing: false,
+            arrival_played: false,
+            pending_latency: None,
+        };
+        let out = r.d.session.handle(0.0, Input::Start);
+        r.act(out)?;
+        let wall = Instant::now();
+        while r.now_s < r.d.options.max_time_s && !r.arrival_played && !r.d.ears.closed() {
+            r.step()?;
+            if r.d.options.realtime {
+                let target = Duration::from_secs_f64(r.now_s);
+                if let Some(wait) = target.checked_sub(wall.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+        }
+        r.j.duration_s = r.now_s;
+        if let Some(w) = r.d.walker.as_ref() {
+            r.j.track = w.track().iter().map(|p| p.pose).collect();
+            r.j.bumps = w.bumps();
+        }
+        Ok(r.j)
+    }
+}
+
+/// The distance from `at` to the goal of `destination_id` among `destinations`.
+pub fn distance_to_goal(
+    destinations: &[waymark_maps::destination::Destination],
+    destination_id: &str,
+    at: Point2<f64>,
+) -> Option<f64> {
+    destinations
+        .iter()
+        .find(|d| d.id == destination_id)
+        .map(|d| (d.goal() - at).norm())
+}
