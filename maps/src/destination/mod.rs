@@ -1,7 +1,20 @@
 //! Destinations: the named places a wearer can ask for.
+//!
+//! [`Destination`] is how a place travels in the bundle. An operator describes the places
+//! of a real map in a destinations file ([`mod@file`]: YAML, written by hand or by the
+//! console), and [`snap`] checks it against the map and gives every place an approach
+//! point the planner can route to.
 
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
+
+pub mod file;
+pub mod snap;
+
+pub use file::{
+    DestinationsError, DestinationsFile, Entry, EntryRef, Issue, Problem, Warning, WarningKind,
+};
+pub use snap::{Resolved, Site, SnapConfig, resolve_text};
 
 /// What kind of place a destination is. "Nearest restroom" asks by category.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -40,6 +53,41 @@ impl Category {
         Category::Office,
         Category::Other,
     ];
+
+    /// The name of the category as files and the bundle write it (`water_fountain`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Category::Room => "room",
+            Category::Restroom => "restroom",
+            Category::WaterFountain => "water_fountain",
+            Category::Exit => "exit",
+            Category::Elevator => "elevator",
+            Category::Stairs => "stairs",
+            Category::FireExtinguisher => "fire_extinguisher",
+            Category::Office => "office",
+            Category::Other => "other",
+        }
+    }
+
+    /// The category named `name`: [`Category::as_str`], ignoring case, with spaces or
+    /// hyphens accepted for the underscore (`Water fountain`, `water-fountain`).
+    pub fn from_name(name: &str) -> Option<Category> {
+        let wanted: String = name
+            .trim()
+            .chars()
+            .map(|c| match c {
+                ' ' | '-' => '_',
+                c => c.to_ascii_lowercase(),
+            })
+            .collect();
+        Category::ALL.into_iter().find(|c| c.as_str() == wanted)
+    }
+}
+
+impl std::fmt::Display for Category {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 /// A named place in the map.
@@ -97,5 +145,30 @@ impl Destination {
     /// The point a route to this destination should end at.
     pub fn goal(&self) -> Point2<f64> {
         self.approach.unwrap_or(self.position)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn category_names_match_the_bundle_serialisation() {
+        for c in Category::ALL {
+            let json = serde_json::to_string(&c).unwrap();
+            assert_eq!(json, format!("\"{}\"", c.as_str()));
+            assert_eq!(Category::from_name(c.as_str()), Some(c));
+            assert_eq!(c.to_string(), c.as_str());
+        }
+        assert_eq!(
+            Category::from_name(" Water fountain"),
+            Some(Category::WaterFountain)
+        );
+        assert_eq!(
+            Category::from_name("FIRE-extinguisher"),
+            Some(Category::FireExtinguisher)
+        );
+        assert_eq!(Category::from_name("lift"), None);
+        assert_eq!(Category::from_name(""), None);
     }
 }
