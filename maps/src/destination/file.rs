@@ -57,10 +57,11 @@
 //! - against the map ([`super::snap`]): a position (or approach) with no point within
 //!   [`super::SnapConfig::max_snap_m`] that the planner can route to.
 //!
-//! Warnings ([`Warning`]) do not stop anything: an alias equal to the entry's own name or
-//! given twice, an empty list, and from snapping an approach point far from its position,
-//! a given approach that had to be moved, a position outside the map, an approach point
-//! close to a wall.
+//! Warnings ([`Warning`]) do not stop anything: an alias with the same words as the
+//! entry's own name or pronunciation, or given twice (other spellings, "board room" and
+//! "boardroom", are not: a recognizer hears both); an empty list; and from snapping an
+//! approach point far from its position, a given approach that had to be moved, a
+//! position outside the map, an approach point close to a wall.
 //!
 //! # Reading and writing
 //!
@@ -148,18 +149,27 @@ impl Entry {
         }
     }
 
-    /// The destination of this entry with the approach point chosen for it.
-    pub(crate) fn to_destination(&self, approach: Point2<f64>) -> Destination {
+    /// The destination of this entry as written, not checked against a map (its
+    /// `approach` as given; [`super::snap`] chooses one the planner reaches).
+    pub fn to_destination(&self) -> Destination {
         Destination {
             id: self.id(),
             name: self.name.clone(),
             aliases: self.aliases.clone(),
             category: self.category,
             position: self.position,
-            approach: Some(approach),
+            approach: self.approach,
             pronunciation: self.pronunciation.clone(),
             description: self.description.clone(),
             nearest_marker: None,
+        }
+    }
+
+    /// The destination of this entry with the approach point chosen for it.
+    pub(crate) fn destination_at(&self, approach: Point2<f64>) -> Destination {
+        Destination {
+            approach: Some(approach),
+            ..self.to_destination()
         }
     }
 
@@ -769,7 +779,8 @@ impl Names<'_> {
     }
 }
 
-/// An entry being read: every key that could be read.
+/// An entry being read: every key that could be read (an entry with a problem is not
+/// used, but its names still take part in the checks across entries).
 #[derive(Default)]
 struct Partial {
     id: Option<String>,
@@ -780,8 +791,6 @@ struct Partial {
     approach: Option<Point2<f64>>,
     pronunciation: Option<String>,
     description: Option<String>,
-    /// A key's value was wrong (the entry is incomplete even if every key is present).
-    broken: bool,
 }
 
 /// Reads every entry it can and collects every problem.
@@ -877,7 +886,7 @@ pub(crate) fn parse_lenient(text: &str) -> Lenient {
     let entries = partials
         .into_iter()
         .enumerate()
-        .filter(|(index, p)| !p.broken && !failed.contains(index))
+        .filter(|(index, _)| !failed.contains(index))
         .filter_map(|(index, p)| {
             Some((
                 index,
@@ -949,7 +958,6 @@ fn read_entry(index: usize, v: &Value, issues: &mut Vec<Issue>) -> Partial {
                 found: describe(v),
             },
         });
-        p.broken = true;
         return p;
     };
     for (k, value) in m {
@@ -962,21 +970,11 @@ fn read_entry(index: usize, v: &Value, issues: &mut Vec<Issue>) -> Partial {
             "name" => p.name = required_text(key, value, &mut local),
             "category" => p.category = category(value, &mut local),
             "position" => p.position = point("position", value, &mut local),
-            "approach" => {
-                if !value.is_null() {
-                    p.approach = point("approach", value, &mut local);
-                    p.broken |= p.approach.is_none();
-                }
-            }
-            "aliases" => p.aliases = aliases(value, &mut local, &mut p.broken),
-            "pronunciation" => {
-                p.pronunciation = optional_text(key, value, &mut local);
-                p.broken |= p.pronunciation.is_none() && !value.is_null();
-            }
-            "description" => {
-                p.description = optional_text(key, value, &mut local);
-                p.broken |= p.description.is_none() && !value.is_null();
-            }
+            "approach" if !value.is_null() => p.approach = point("approach", value, &mut local),
+            "approach" => {}
+            "aliases" => p.aliases = aliases(value, &mut local),
+            "pronunciation" => p.pronunciation = optional_text(key, value, &mut local),
+            "description" => p.description = optional_text(key, value, &mut local),
             other => local.push(unknown_key(other, &ENTRY_KEYS)),
         }
     }
@@ -1014,7 +1012,6 @@ fn read_entry(index: usize, v: &Value, issues: &mut Vec<Issue>) -> Partial {
         local.push(Problem::NoId { name: name.clone() });
     }
     if !local.is_empty() {
-        p.broken = true;
         let entry = names_of(index, &p).entry_ref();
         issues.extend(local.into_iter().map(|problem| Issue {
             entry: Some(entry.clone()),
@@ -1168,22 +1165,15 @@ fn point(key: &'static str, v: &Value, out: &mut Vec<Problem>) -> Option<Point2<
 }
 
 /// The aliases: a list of texts (`~` is none).
-fn aliases(v: &Value, out: &mut Vec<Problem>, broken: &mut bool) -> Vec<String> {
+fn aliases(v: &Value, out: &mut Vec<Problem>) -> Vec<String> {
     match v {
         Value::Null => Vec::new(),
-        Value::Sequence(s) => {
-            let mut list = Vec::new();
-            for (i, a) in s.iter().enumerate() {
-                let key = format!("aliases[{}]", i + 1);
-                match required_text(&key, a, out) {
-                    Some(t) => list.push(t),
-                    None => *broken = true,
-                }
-            }
-            list
-        }
+        Value::Sequence(s) => s
+            .iter()
+            .enumerate()
+            .filter_map(|(i, a)| required_text(&format!("aliases[{}]", i + 1), a, out))
+            .collect(),
         other => {
-            *broken = true;
             out.push(Problem::WrongType {
                 key: "aliases".into(),
                 expected: "a list of texts, e.g. `aliases: [chemist, drug store]`",
@@ -2165,7 +2155,8 @@ destinations:
         d.id = "r104".into();
         let e = Entry::from_destination(&d);
         assert_eq!(e.id.as_deref(), Some("r104"));
-        let back = e.to_destination(Point2::new(1.0, 1.5));
+        assert_eq!(e.to_destination().approach, None);
+        let back = e.destination_at(Point2::new(1.0, 1.5));
         assert_eq!(back.id, "r104");
         assert_eq!(back.approach, Some(Point2::new(1.0, 1.5)));
         assert_eq!(back.nearest_marker, None);

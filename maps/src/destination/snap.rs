@@ -332,7 +332,7 @@ impl<'a> Site<'a> {
                 kind,
             }));
             match result {
-                Ok(approach) => out.push(e.to_destination(approach)),
+                Ok(approach) => out.push(e.destination_at(approach)),
                 Err(problem) => issues.push(Issue {
                     entry: Some(entry),
                     problem,

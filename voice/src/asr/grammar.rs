@@ -117,8 +117,9 @@ fn join(prefix: &str, body: &str) -> String {
 }
 
 /// Every spoken form of a place name: each number in it in every room-number spelling
-/// ("Room 104" → "room one oh four", "room one zero four", …).
-fn spoken_forms(display: &str) -> Vec<String> {
+/// ("Room 104" → "room one oh four", "room one zero four", …). The pronunciation check
+/// ([`super::lexicon`]) checks exactly these words.
+pub(crate) fn spoken_forms(display: &str) -> Vec<String> {
     // Split at the first run of digits; recurse on the rest.
     let Some(start) = display.find(|c: char| c.is_ascii_digit()) else {
         return vec![clean(display)];

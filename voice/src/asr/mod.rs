@@ -9,6 +9,7 @@
 //! | module | backend | feature |
 //! |---|---|---|
 //! | [`grammar`] | [`Grammar`]: the dialog's sentences as JSGF and as a phrase list | always |
+//! | [`lexicon`] | [`lexicon::Lexicon`]: a CMU pronunciation dictionary; the destination words it lacks | always |
 //! | `pocketsphinx` | `PocketSphinx`: Debian's libpocketsphinx 0.8, grammar + phone-loop rejection | `pocketsphinx` |
 //! | `vosk` | `Vosk`: libvosk with a phrase-list grammar | `vosk` |
 //! | [`text`] | [`text::TextRecognizer`]: typed lines, for development | always |
@@ -26,6 +27,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 pub mod grammar;
+pub mod lexicon;
 #[cfg(feature = "pocketsphinx")]
 pub mod pocketsphinx;
 pub mod text;
