@@ -189,12 +189,26 @@ impl Mouth for FileMouth {
 }
 
 /// The recognizer of `[voice.recognizer]`, restricted to the dialog's grammar for these
-/// destinations (the bundle's).
+/// destinations (the bundle's names, aliases and pronunciations). For PocketSphinx, which
+/// refuses a grammar with a word its dictionary lacks, the grammar leaves out what the
+/// dictionary cannot say and hears a name by its pronunciation
+/// ([`waymark_voice::asr::lexicon::Lexicon::for_grammar`]; `waymark plan` warns about
+/// each such name).
 pub fn open_recognizer(
     cfg: &Config,
     destinations: &[Destination],
 ) -> anyhow::Result<Box<dyn Recognizer>> {
-    let grammar = waymark_voice::asr::grammar::Grammar::for_dialog(destinations);
+    let rc = &cfg.voice.recognizer;
+    let vosk = match rc.backend {
+        waymark_voice::asr::Backend::Vosk => true,
+        waymark_voice::asr::Backend::Auto => cfg!(feature = "vosk") && rc.vosk_model_dir.is_some(),
+        _ => false,
+    };
+    let sayable = match waymark_voice::asr::lexicon::Lexicon::load(&rc.dict_path) {
+        Ok(lexicon) if !vosk => lexicon.for_grammar(destinations),
+        _ => destinations.to_vec(),
+    };
+    let grammar = waymark_voice::asr::grammar::Grammar::for_dialog(&sayable);
     waymark_voice::asr::open(&cfg.voice.recognizer, &grammar)
         .context("cannot start the speech recognizer")
 }

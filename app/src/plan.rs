@@ -25,7 +25,7 @@ use waymark_maps::placement::association::MarkerMatch;
 use waymark_maps::placement::{Algorithm, PlacementConfig, tracking_range_m};
 use waymark_maps::ros;
 use waymark_pipeline::prepare::{
-    self, MarkerSettings, PrepareConfig, PrepareInput, PreparedBuilding, place,
+    self, DestinationsInput, MarkerSettings, PrepareConfig, PrepareInput, PreparedBuilding, place,
 };
 
 use crate::config::Config;
@@ -41,6 +41,12 @@ pub struct PlanArgs {
     /// their nearest markers and name the places on the placement sheet).
     #[arg(long)]
     pub demo: bool,
+    /// The map's destinations: a YAML file (see `waymark_maps::destination::file`; an
+    /// example is `tests/fixtures/sites/willow/destinations.yaml`). Each is snapped to a
+    /// point the planner reaches and associated with its nearest marker; every problem
+    /// of the file is reported at once, naming the entry.
+    #[arg(long, value_name = "FILE", conflicts_with = "demo")]
+    pub destinations: Option<PathBuf>,
     /// Where to write the outputs. Default: `./plan-NAME` after the map.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -227,6 +233,8 @@ pub fn prepare_config(cfg: &Config, args: &MarkerArgs) -> PrepareConfig {
     let (range_m, marker_size_m) = args.range_and_size(cfg.placement.range_m);
     PrepareConfig {
         skeleton: cfg.skeleton.clone(),
+        planner: cfg.planner,
+        snap: Default::default(),
         markers: args.markers.then(|| MarkerSettings {
             placement: PlacementConfig {
                 range_m,
@@ -275,18 +283,52 @@ pub fn compute(cfg: &Config, args: &PlanArgs) -> anyhow::Result<(PreparedBuildin
         .clone()
         .unwrap_or_else(|| PathBuf::from(format!("plan-{}", source.name)));
     let label = source.label.clone();
+    let destinations = match &args.destinations {
+        Some(path) => DestinationsInput::File {
+            text: std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read the destinations file {}", path.display()))?,
+            label: path.display().to_string(),
+        },
+        None => DestinationsInput::Ready(source.destinations),
+    };
     let input = PrepareInput {
         name: source.name,
         label: source.label,
         source: source.source,
         grid: source.grid,
-        destinations: source.destinations,
+        destinations,
     };
     let mut prepared = prepare::prepare(input, &prepare_config(cfg, &args.markers), &mut bar)
         .with_context(|| format!("cannot prepare {label}"))?;
     bar.finish();
     prepared.timings.insert(0, ("read map", load_time));
+    prepared
+        .warnings
+        .extend(pronunciation_warnings(cfg, &prepared.bundle.destinations));
     Ok((prepared, out))
+}
+
+/// The destinations' words the recognizer cannot say, as warnings with the fix; checked
+/// against the configured recognizer's pronunciation dictionary when it is on this
+/// machine (a note otherwise).
+pub fn pronunciation_warnings(
+    cfg: &Config,
+    destinations: &[waymark_maps::destination::Destination],
+) -> Vec<String> {
+    if destinations.is_empty() {
+        return Vec::new();
+    }
+    let dict = &cfg.voice.recognizer.dict_path;
+    match waymark_voice::asr::lexicon::Lexicon::load(dict) {
+        Ok(lexicon) => lexicon
+            .check(destinations)
+            .into_iter()
+            .map(|u| format!("pronunciation: {u}"))
+            .collect(),
+        Err(e) => vec![format!(
+            "pronunciations not checked: {e} (install pocketsphinx-en-us, or set              [voice.recognizer] dict_path)"
+        )],
+    }
 }
 
 /// Writes every output of `plan` into `out` (created here, after the computation).

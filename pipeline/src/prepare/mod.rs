@@ -22,6 +22,8 @@ use std::time::{Duration, Instant};
 
 use waymark_maps::bundle::{BundleError, FORMAT_VERSION, MapBundle, PlacementRecord, Provenance};
 use waymark_maps::destination::Destination;
+use waymark_maps::destination::file::DestinationsError;
+use waymark_maps::destination::snap::{self, Site, SnapConfig};
 use waymark_maps::edt::{self, ClearanceMap};
 use waymark_maps::graph::PathGraph;
 use waymark_maps::grid::OccupancyGrid;
@@ -29,6 +31,7 @@ use waymark_maps::markers::MarkerDb;
 use waymark_maps::placement::faces::FacesError;
 use waymark_maps::placement::print::PrintError;
 use waymark_maps::placement::{Algorithm, PlacementConfig, PlacementError, coverage};
+use waymark_maps::planner::{Planner, PlannerConfig};
 use waymark_maps::skeleton::{self, SkeletonConfig};
 
 use crate::render::{Canvas, Picture, PictureError};
@@ -170,8 +173,25 @@ pub struct PrepareInput {
     pub source: String,
     /// The occupancy grid (ROS conventions).
     pub grid: OccupancyGrid,
-    /// The named places, as given (their approach points are checked and snapped).
-    pub destinations: Vec<Destination>,
+    /// The named places.
+    pub destinations: DestinationsInput,
+}
+
+/// Where the destinations of a preparation come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DestinationsInput {
+    /// Destinations made in code, used as they are (the demo building's, each with its
+    /// approach point).
+    Ready(Vec<Destination>),
+    /// The text of a destinations file (`waymark_maps::destination::file` documents the
+    /// format), read by the front-end: checked, and each destination snapped to an
+    /// approach point the planner reaches; every problem of the file is reported at once.
+    File {
+        /// The file's text.
+        text: String,
+        /// How messages name the file (its path).
+        label: String,
+    },
 }
 
 /// Marker placement settings of a preparation.
@@ -190,6 +210,10 @@ pub struct MarkerSettings {
 pub struct PrepareConfig {
     /// Skeleton and path graph.
     pub skeleton: SkeletonConfig,
+    /// The planner the wearable will use: destinations are snapped to points it reaches.
+    pub planner: PlannerConfig,
+    /// How far and how destinations are snapped.
+    pub snap: SnapConfig,
     /// Marker placement; `None` prepares the path graph only (no markers yet).
     pub markers: Option<MarkerSettings>,
     /// The provenance's time (RFC 3339 UTC): the library has no clock.
@@ -207,6 +231,16 @@ pub enum PrepareError {
     NoFreeCells {
         /// The input's label.
         label: String,
+    },
+    /// The destinations file has problems (every one is listed: syntax, keys, names,
+    /// places in walls or too far from anywhere the planner reaches). Fix the file.
+    #[error("the destinations do not fit {label}")]
+    Destinations {
+        /// The input's label.
+        label: String,
+        /// Every problem of the file.
+        #[source]
+        source: DestinationsError,
     },
     /// Marker placement cannot run on this grid with these settings (range below one
     /// cell, no targets, a problem too large for memory …); the source says which. Change
@@ -369,7 +403,7 @@ pub fn prepare(
     let planned = stages(cfg);
     let mut steps = Steps::new(progress, &planned);
     let mut timings = Vec::new();
-    let warnings = Vec::new();
+    let mut warnings = Vec::new();
 
     let (free, _, _) = grid.census();
     if free == 0 {
@@ -384,7 +418,29 @@ pub fn prepare(
     let (clearance, graph) = path_graph(&grid, &cfg.skeleton, &mut steps, &mut timings)?;
 
     steps.begin(Stage::Destinations)?;
-    // Destinations are checked and snapped here (see below).
+    let t = Instant::now();
+    let destinations = match destinations {
+        DestinationsInput::Ready(d) => d,
+        DestinationsInput::File { text, label: file } => {
+            let planner = Planner::with_config(&grid, &graph, Some(&clearance), cfg.planner);
+            let site = Site::new(&grid, &clearance, &graph, &planner);
+            let resolved =
+                snap::resolve_text(&text, &file, &site, &cfg.snap).map_err(|source| {
+                    PrepareError::Destinations {
+                        label: label.clone(),
+                        source,
+                    }
+                })?;
+            warnings.extend(
+                resolved
+                    .warnings
+                    .iter()
+                    .map(|w| format!("destinations file {file}: {w}")),
+            );
+            resolved.destinations
+        }
+    };
+    timings.push(("destinations", t.elapsed()));
 
     let (markers, destinations, placement, note, coverage_picture) = match &cfg.markers {
         Some(m) => {
@@ -543,6 +599,8 @@ mod tests {
     fn config(markers: bool) -> PrepareConfig {
         PrepareConfig {
             skeleton: SkeletonConfig::default(),
+            planner: PlannerConfig::default(),
+            snap: SnapConfig::default(),
             markers: markers.then(|| MarkerSettings {
                 placement: PlacementConfig::default(),
                 marker_size_m: 0.2,
@@ -559,7 +617,7 @@ mod tests {
             label: "the test room".to_owned(),
             source: "test".to_owned(),
             grid,
-            destinations: Vec::new(),
+            destinations: DestinationsInput::Ready(Vec::new()),
         }
     }
 
@@ -627,6 +685,46 @@ mod tests {
             source.is_some_and(|s| s.contains("smaller than one cell")),
             "{err:?}"
         );
+    }
+
+    #[test]
+    fn a_destinations_file_is_snapped_and_its_problems_all_reported() {
+        let mut i = input(room());
+        i.destinations = DestinationsInput::File {
+            text:
+                "destinations:\n  - name: Desk\n    category: office\n    position: [5.95, 2.0]\n"
+                    .to_owned(),
+            label: "desk.yaml".to_owned(),
+        };
+        let p = prepare(i, &config(true), &mut Quiet).unwrap();
+        let d = &p.bundle.destinations[0];
+        assert_eq!(d.id, "desk");
+        // The desk is against the east wall: its approach point is in the room.
+        let a = d.approach.expect("snapped");
+        assert!(
+            a.x < 5.9
+                && p.bundle
+                    .grid
+                    .cell_at(a)
+                    .is_some_and(|c| p.bundle.grid.is_free(c))
+        );
+        assert!(d.nearest_marker.is_some());
+
+        let mut i = input(room());
+        i.destinations = DestinationsInput::File {
+            text: "destinations:\n  - name: Desk\n    category: desk\n    position: [5.0, 2.0]\n  - name: desk\n    category: office\n    position: [40.0, 2.0]\n"
+                .to_owned(),
+            label: "bad.yaml".to_owned(),
+        };
+        let err = prepare(i, &config(true), &mut Quiet)
+            .err()
+            .expect("accepted");
+        let PrepareError::Destinations { source, .. } = &err else {
+            panic!("{err}")
+        };
+        let msg = source.to_string();
+        assert!(msg.contains("bad.yaml"), "{msg}");
+        assert!(source.issues.len() >= 3, "every problem at once: {msg}");
     }
 
     #[test]
