@@ -712,7 +712,7 @@ mod tests {
 
         let mut i = input(room());
         i.destinations = DestinationsInput::File {
-            text: "destinations:\n  - name: Desk\n    category: desk\n    position: [5.0, 2.0]\n  - name: desk\n    category: office\n    position: [40.0, 2.0]\n"
+            text: "destinations:\n  - name: Desk\n    category: desk\n    position: [5.0, 2.0]\n  - name: desk\n    category: office\n    position: [4.0, 2.0]\n  - name: Lab\n    category: room\n    position: [40.0, 2.0]\n"
                 .to_owned(),
             label: "bad.yaml".to_owned(),
         };
@@ -724,7 +724,9 @@ mod tests {
         };
         let msg = source.to_string();
         assert!(msg.contains("bad.yaml"), "{msg}");
-        assert!(source.issues.len() >= 3, "every problem at once: {msg}");
+        assert_eq!(source.issues.len(), 3, "every problem at once: {msg}");
+        assert!(msg.contains("unknown category `desk`"), "{msg}");
+        assert!(msg.contains("\"Lab\""), "{msg}");
     }
 
     #[test]
