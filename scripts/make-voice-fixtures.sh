@@ -5,7 +5,9 @@
 # pink at 190 wpm)
 # (sox -R: repeatable noise), 16 kHz mono s16, 0.3 s of silence on each side, and
 # manifest.tsv (file, voice, speed, noise, text, in_grammar). Also conversation-104.wav
-# for the app's closed-loop test. Requires: espeak-ng, sox.
+# for the app's closed-loop test on the demo building, and conversation-willow-kitchen.wav
+# for the walk through the Willow Garage office (tests/fixtures/sites/willow).
+# Requires: espeak-ng, sox.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-tests/fixtures/wav}"
@@ -88,4 +90,7 @@ speak en-us 160 "yes" "$tmp/b.wav"
 sox -R -n "${fmt[@]}" "$tmp/s3.wav" trim 0 3
 sox -R -n "${fmt[@]}" "$tmp/s2.wav" trim 0 2
 sox -R "$tmp/a.wav" "$tmp/s3.wav" "$tmp/b.wav" "$tmp/s2.wav" "${fmt[@]}" "$out/conversation-104.wav"
-echo "$(($(wc -l < "$manifest") - 1)) fixtures and conversation-104.wav in $out ($(du -sh "$out" | cut -f1))"
+# A real building: the kitchen of the Willow Garage office.
+speak en-us 160 "take me to the kitchen" "$tmp/k.wav"
+sox -R "$tmp/k.wav" "$tmp/s3.wav" "$tmp/b.wav" "$tmp/s2.wav" "${fmt[@]}" "$out/conversation-willow-kitchen.wav"
+echo "$(($(wc -l < "$manifest") - 1)) fixtures, conversation-104.wav and conversation-willow-kitchen.wav in $out ($(du -sh "$out" | cut -f1))"

@@ -88,6 +88,8 @@ pub enum CutReason {
     BargeIn,
     /// A safety prompt ("Stop.") could not wait.
     SafetyFirst,
+    /// A newer instruction replaced the one playing.
+    Superseded,
 }
 
 impl CutReason {
@@ -96,6 +98,7 @@ impl CutReason {
         match self {
             CutReason::BargeIn => "the wearer spoke",
             CutReason::SafetyFirst => "a safety prompt",
+            CutReason::Superseded => "a newer instruction",
         }
     }
 }
@@ -286,9 +289,10 @@ impl NavigationSession {
             let Some(next) = self.queue.poll(self.now_s, speaking) else {
                 return;
             };
-            let cut = matches!(next, Playback::CutAndStart(_));
-            let queued = match next {
-                Playback::Start(q) | Playback::CutAndStart(q) => q,
+            let (cut, queued) = match next {
+                Playback::Start(q) => (None, q),
+                Playback::CutAndStart(q) => (Some(CutReason::SafetyFirst), q),
+                Playback::Supersede(q) => (Some(CutReason::Superseded), q),
             };
             let Some(prompt) = self.waiting.remove(&queued.id) else {
                 continue; // not ours (cannot happen: every push is recorded)
@@ -298,11 +302,10 @@ impl NavigationSession {
                 self.report_dropped(out);
                 continue;
             }
-            if cut && let Some(text) = self.playing.take() {
-                out.push(Output::Cut {
-                    text,
-                    reason: CutReason::SafetyFirst,
-                });
+            if let Some(reason) = cut
+                && let Some(text) = self.playing.take()
+            {
+                out.push(Output::Cut { text, reason });
             }
             let spoken = waymark_voice::numbers::speakable(&queued.text);
             self.playing = Some(queued.text.clone());

@@ -128,3 +128,67 @@ fn a_start_outside_the_building_is_a_clear_error() {
         "{msg}"
     );
 }
+
+/// A building that is not the demo: `waymark demo --bundle willow.waymark.json --from
+/// Reception --say "take me to the kitchen" --say yes` arrives, on the bundle's own walls
+/// and markers.
+#[test]
+fn a_prepared_real_building_is_walked_to_a_named_destination() {
+    let Some(bundle) = crate::sites::willow_bundle() else {
+        return;
+    };
+    let cfg = Config::load(None).unwrap();
+    let mut a = args(&["take me to the kitchen", "yes"], "none", 4);
+    a.site.bundle = Some(bundle.to_path_buf());
+    a.site.from = Some("Reception".into());
+    let w = simulate(&cfg, &a).unwrap();
+    for e in &w.journey.entries {
+        println!("{e}");
+    }
+    assert!(w.journey.arrived, "did not arrive");
+    assert_eq!(w.journey.destination_id.as_deref(), Some("kitchen"));
+    assert_eq!(w.journey.bumps, 0);
+    let said = w.said();
+    assert!(
+        said.last()
+            .is_some_and(|s| s.starts_with("You have arrived at the kitchen")),
+        "{said:#?}"
+    );
+    for (t, p, fresh) in &w.journey.prompts {
+        assert!(
+            !p.is_movement() || *fresh,
+            "{p:?} at {t:.1} s on a stale pose"
+        );
+    }
+}
+
+/// `--map NAME` loads through the configured map store what `plan --store` saved.
+#[test]
+fn a_bundle_saved_in_the_map_store_is_walked_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let cfg = Config::parse(&format!(
+        "[map_store]\nbackend = \"dir\"\npath = \"{}\"\n",
+        store.display()
+    ))
+    .unwrap();
+    let plan = waymark::plan::PlanArgs {
+        demo: true,
+        out: Some(dir.path().join("plan")),
+        store: true,
+        quiet: true,
+        ..Default::default()
+    };
+    waymark::plan::run(&cfg, &plan).unwrap();
+    assert!(store.join("demo.waymark.json").is_file());
+    let mut a = args(&["take me to room 110", "yes"], "none", 5);
+    a.site.map = Some("demo".into());
+    a.site.from = Some("Room 101".into());
+    let w = simulate(&cfg, &a).unwrap();
+    assert!(w.journey.arrived);
+    assert_eq!(w.journey.destination_id.as_deref(), Some("room-110"));
+    // A name the store does not have is a clear error.
+    a.site.map = Some("nowhere".into());
+    let msg = format!("{:#}", simulate(&cfg, &a).err().expect("loaded nothing"));
+    assert!(msg.contains("nowhere"), "{msg}");
+}

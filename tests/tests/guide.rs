@@ -317,6 +317,49 @@ fn yes_said_over_the_question_cuts_it_off_and_cancel_ends_guidance() -> R {
     Ok(())
 }
 
+/// A building that is not the demo, end to end: the Willow Garage office prepared from
+/// its ROS map and destinations file, then a spoken conversation ("take me to the
+/// kitchen" … "yes") guides the simulated wearer there. The recognizer's grammar is the
+/// bundle's (the demo's has no kitchen), opened as `waymark guide` opens it.
+#[test]
+fn a_spoken_conversation_guides_through_a_real_building_to_a_named_place() -> R {
+    let Some(bundle) = crate::sites::willow_bundle() else {
+        return Ok(());
+    };
+    let dir = tempfile::tempdir()?;
+    let cfg = Config::default();
+    let mut args = GuideArgs {
+        out: dir.path().to_path_buf(),
+        ..GuideArgs::default()
+    };
+    args.site.bundle = Some(bundle.to_path_buf());
+    args.site.from = Some("Reception".into());
+    let input = audio::wav::read_16k(&fixture("conversation-willow-kitchen.wav"))?;
+    let run = guide::run_wav(&cfg, &args, input, None, synthesizer()?)?;
+    print(&run);
+    let h = heard(&run);
+    assert!(
+        h.iter().any(|(t, r)| !r && t == "take me to the kitchen"),
+        "{h:?}"
+    );
+    let j = &run.walk.journey;
+    assert!(j.arrived, "no arrival");
+    assert_eq!(j.destination_id.as_deref(), Some("kitchen"));
+    let s = said(&run);
+    assert!(
+        s.last()
+            .is_some_and(|t| t.starts_with("You have arrived at the kitchen")),
+        "{s:?}"
+    );
+    for (t, p, fresh) in &j.prompts {
+        assert!(
+            !p.is_movement() || *fresh,
+            "{p:?} at {t:.1} s on a stale pose"
+        );
+    }
+    Ok(())
+}
+
 #[test]
 fn a_file_that_is_not_a_wav_is_a_clear_error_and_writes_nothing() -> R {
     let dir = tempfile::tempdir()?;

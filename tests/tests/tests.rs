@@ -10,6 +10,8 @@
 //!   maps, the paper's evaluation, the pose graph against the chain, bad arguments.
 //! - `placement`: marker placement on the demo building: outputs, 100 % coverage by a
 //!   brute-force line of sight, `bound ≤ better ≤ paper`, bad input, the sweep.
+//! - `sites`: a building that is not the demo (the Willow Garage office with its
+//!   destinations file), prepared once for the tests that walk through it.
 
 mod demo;
 #[cfg(all(feature = "pocketsphinx", feature = "espeak"))]
@@ -17,3 +19,4 @@ mod guide;
 mod mapping;
 mod placement;
 mod plan;
+mod sites;

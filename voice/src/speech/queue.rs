@@ -14,7 +14,9 @@
 //!   instructions are said in the order they were pushed, so "Marker found." and the
 //!   route summary are heard before the instruction the dialog gives with them. Guidance
 //!   waits for a playing Information prompt to finish but goes before queued
-//!   Information.
+//!   Information. A newer instruction does not wait for an instruction that is still
+//!   playing: it cuts it off ([`Playback::Supersede`]), because the wearer already acts
+//!   on the old one ("Go straight, about 6 metres" while they drift towards a wall).
 //! - **Information** is FIFO, dropped once older than
 //!   [`QueueConfig::information_max_wait_s`], and, while guidance is flowing (a Guidance
 //!   prompt started less than [`QueueConfig::guidance_flowing_s`] ago), starts only after
@@ -127,15 +129,17 @@ pub struct Dropped {
 pub enum Playback {
     /// Nothing is playing: start saying this.
     Start(Queued),
-    /// Cut off what is playing (`Speaker::stop`), then start saying this.
+    /// Cut off what is playing (`Speaker::stop`), then start saying this Safety prompt.
     CutAndStart(Queued),
+    /// Cut off the instruction that is playing, then start saying this newer one.
+    Supersede(Queued),
 }
 
 impl Playback {
     /// The prompt to start.
     pub fn queued(&self) -> &Queued {
         match self {
-            Playback::Start(q) | Playback::CutAndStart(q) => q,
+            Playback::Start(q) | Playback::CutAndStart(q) | Playback::Supersede(q) => q,
         }
     }
 }
@@ -246,7 +250,8 @@ impl PromptQueue {
     ///
     /// When `playing` turns false the current prompt is taken as finished. While something
     /// plays, only a Safety prompt is returned (as [`Playback::CutAndStart`]), and only if
-    /// what plays is not Safety.
+    /// what plays is not Safety; or, while an instruction plays, a newer instruction (as
+    /// [`Playback::Supersede`]).
     pub fn poll(&mut self, now_s: f64, playing: bool) -> Option<Playback> {
         if !playing && self.current.take().is_some() {
             self.last_end_s = Some(now_s);
@@ -268,10 +273,15 @@ impl PromptQueue {
                 // Something we did not start (or already cut) still plays.
                 None => true,
             };
-            return match safety {
-                Some(i) if cut => Some(Playback::CutAndStart(self.start(i, now_s))),
-                _ => None,
-            };
+            if let Some(i) = safety {
+                return cut.then(|| Playback::CutAndStart(self.start(i, now_s)));
+            }
+            let newer = self
+                .current
+                .as_ref()
+                .filter(|c| c.replaceable)
+                .and_then(|_| self.pending.iter().position(|q| q.replaceable));
+            return newer.map(|i| Playback::Supersede(self.start(i, now_s)));
         }
         if let Some(i) = safety {
             return Some(Playback::Start(self.start(i, now_s)));
@@ -379,7 +389,7 @@ mod tests {
     fn text(p: Option<Playback>) -> Option<(bool, String)> {
         p.map(|p| match p {
             Playback::Start(q) => (false, q.text),
-            Playback::CutAndStart(q) => (true, q.text),
+            Playback::CutAndStart(q) | Playback::Supersede(q) => (true, q.text),
         })
     }
 
@@ -439,10 +449,17 @@ mod tests {
         assert_eq!(text(q.poll(0.0, false)), start("Go straight."));
         q.push("Turn left.".into(), Guidance, true, 0.5);
         q.push("Turn right.".into(), Guidance, true, 0.6);
-        assert_eq!(q.poll(0.7, true), None, "guidance does not cut guidance");
-        assert_eq!(q.poll(1.0, false), None, "gap");
-        assert_eq!(text(q.poll(1.4, false)), start("Turn right."));
+        // Only the newest is said, and it cuts off the instruction that plays.
+        assert_eq!(text(q.poll(0.7, true)), cut("Turn right."));
+        assert_eq!(q.take_dropped()[0].queued.text, "Turn left.");
         assert_eq!(q.poll(3.0, false), None);
+        // An announcement that plays is not cut by an instruction.
+        q.push("Marker found.".into(), Guidance, false, 4.0);
+        assert_eq!(text(q.poll(4.0, false)), start("Marker found."));
+        q.push("Go straight.".into(), Guidance, true, 4.1);
+        assert_eq!(q.poll(4.2, true), None);
+        assert_eq!(q.poll(4.6, false), None, "gap");
+        assert_eq!(text(q.poll(4.91, false)), start("Go straight."));
     }
 
     #[test]
