@@ -278,7 +278,7 @@ impl Simulation {
             }
         }
         let localizer = loc_cfg
-            .open(Some(&sim))
+            .open(&waymark_backends::OpenContext::sim(&sim))
             .context("cannot start the localizer")?;
         let dialog = Dialog::new(building.destinations.clone(), cfg.dialog.clone());
         Ok(Simulation {

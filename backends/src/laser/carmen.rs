@@ -36,7 +36,7 @@ pub const CARMEN_RANGE_MAX_M: f32 = 81.9;
 
 /// Settings of the replay backend: `[laser] backend = "carmen"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CarmenLaserConfig {
     /// The log file (`.log` or `.log.gz`).
     pub path: PathBuf,
@@ -87,6 +87,7 @@ impl CarmenLaser {
                     "no laser scans (FLASER or ROBOTLASER1 lines); {} corrupt laser lines",
                     log.skipped.len()
                 ),
+                source: None,
             });
         };
         let info = LaserInfo {
@@ -231,18 +232,22 @@ impl Laser for CarmenLaser {
 /// Reads a log file whole: gzip (by its magic bytes) is decompressed, anything else is
 /// taken as text.
 pub fn read_log(path: &Path) -> Result<Vec<u8>, LaserError> {
-    let replay_error = |reason: String| LaserError::Replay {
-        path: path.display().to_string(),
-        reason,
+    let replay_error = |reason: &str| {
+        let reason = reason.to_owned();
+        move |source: std::io::Error| LaserError::Replay {
+            path: path.display().to_string(),
+            reason,
+            source: Some(source),
+        }
     };
-    let raw = std::fs::read(path).map_err(|e| replay_error(format!("cannot read it: {e}")))?;
+    let raw = std::fs::read(path).map_err(replay_error("cannot read it"))?;
     if raw.len() < 2 || raw[0] != 0x1f || raw[1] != 0x8b {
         return Ok(raw);
     }
     let mut out = Vec::new();
     flate2::read::MultiGzDecoder::new(raw.as_slice())
         .read_to_end(&mut out)
-        .map_err(|e| replay_error(format!("corrupt gzip file: {e}")))?;
+        .map_err(replay_error("corrupt gzip file"))?;
     Ok(out)
 }
 
@@ -325,6 +330,12 @@ mod tests {
         assert!(
             format!("{missing:?}").contains("cannot read"),
             "{missing:?}"
+        );
+        // The operating system's error is kept as the source.
+        let source = std::error::Error::source(&missing).expect("no source");
+        assert_eq!(
+            source.downcast_ref::<std::io::Error>().map(|e| e.kind()),
+            Some(std::io::ErrorKind::NotFound)
         );
         let corrupt = dir.path().join("bad.log.gz");
         std::fs::write(&corrupt, [0x1f, 0x8b, 8, 0, 1, 2, 3]).unwrap();

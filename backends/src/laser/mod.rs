@@ -16,6 +16,7 @@
 //! | `carmen` | replay of a CARMEN log (`FLASER`/`ROBOTLASER1`, poses corrected) | [`carmen`] |
 
 pub mod carmen;
+pub mod conformance;
 pub mod hokuyo;
 pub mod sim;
 
@@ -27,7 +28,7 @@ pub use carmen::{CarmenLaser, CarmenLaserConfig};
 pub use hokuyo::{HokuyoConfig, HokuyoLaser};
 pub use sim::{SimLaser, SimLaserConfig};
 
-use crate::sim::SimContext;
+use crate::open::OpenContext;
 
 /// One 2D range scan.
 #[derive(Clone, Debug, PartialEq)]
@@ -202,12 +203,15 @@ pub enum LaserError {
     },
     /// A recorded log cannot be replayed (missing, unreadable, corrupt gzip, no scans).
     /// Retrying does not help: fix the file or the path.
-    #[error("cannot replay the laser log {path}: {reason}")]
+    #[error("cannot replay the laser log ({reason}): {path}")]
     Replay {
         /// The log's path.
         path: String,
         /// What is wrong.
         reason: String,
+        /// The I/O error behind it (a missing file, a corrupt gzip stream).
+        #[source]
+        source: Option<std::io::Error>,
     },
     /// A replayed log has no more scans. [`Laser::reconnect`] rewinds it.
     #[error("the laser log {path} has ended after {scans} scans")]
@@ -241,7 +245,7 @@ impl LaserError {
 
 /// Picks and configures a laser backend: `[laser] backend = "hokuyo"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "backend", rename_all = "snake_case")]
+#[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
 pub enum LaserConfig {
     /// The Hokuyo URG-04LX over a serial port (SCIP 2.0).
     Hokuyo(HokuyoConfig),
@@ -258,58 +262,29 @@ impl Default for LaserConfig {
 }
 
 impl LaserConfig {
+    /// The backend's name in the config.
+    pub fn backend(&self) -> &'static str {
+        match self {
+            Self::Hokuyo(_) => "hokuyo",
+            Self::Sim(_) => "sim",
+            Self::Carmen(_) => "carmen",
+        }
+    }
+
     /// Opens the configured backend. The sim backend needs the simulated world and body
-    /// (`sim`); the hokuyo backend ignores it, opens the port and does the handshake; the
-    /// carmen backend reads and parses the log.
-    pub fn open(&self, sim: Option<&SimContext>) -> Result<Box<dyn Laser>, LaserError> {
+    /// (`ctx.sim`); the hokuyo backend ignores the context, opens the port and does the
+    /// handshake; the carmen backend reads and parses the log.
+    pub fn open(&self, ctx: &OpenContext<'_>) -> Result<Box<dyn Laser>, LaserError> {
         match self {
             Self::Hokuyo(config) => Ok(Box::new(HokuyoLaser::open(config.clone())?)),
             Self::Sim(config) => {
-                let sim = sim.ok_or_else(|| LaserError::InvalidConfig {
-                    reason: "the sim laser needs the simulated world".to_owned(),
-                })?;
+                let sim = ctx
+                    .require_sim("laser", "sim")
+                    .map_err(|reason| LaserError::InvalidConfig { reason })?;
                 Ok(Box::new(SimLaser::new(sim.clone(), config.clone())?))
             }
             Self::Carmen(config) => Ok(Box::new(CarmenLaser::open(config.clone())?)),
         }
-    }
-}
-
-/// The conformance suite every laser backend must pass (STYLE: one per trait).
-#[cfg(test)]
-pub(crate) mod conformance {
-    use super::*;
-
-    /// Takes `n` scans from `l` and checks the contract of [`Laser`]: a name, scans
-    /// that agree with [`Laser::info`] (beam count, angles, range limits), every range
-    /// NaN, INFINITY or within the limits, and stamps that never decrease.
-    pub(crate) fn laser_conformance(l: &mut dyn Laser, n: usize) -> Vec<LaserScan> {
-        assert!(!l.name().is_empty());
-        let info = l.info().clone();
-        assert!(info.range_min_m > 0.0 && info.range_max_m > info.range_min_m);
-        let mut scans = Vec::new();
-        let mut last = f64::NEG_INFINITY;
-        for _ in 0..n {
-            let s = l.scan().expect("scan failed");
-            assert_eq!(s.ranges_m.len(), info.beam_count);
-            assert!((s.angle_min_rad - info.angle_min_rad).abs() < 1e-9);
-            assert!((s.angle_increment_rad - info.angle_increment_rad).abs() < 1e-9);
-            assert!(s.angle_increment_rad > 0.0, "beams must run right to left");
-            assert_eq!(s.range_min_m, info.range_min_m);
-            assert_eq!(s.range_max_m, info.range_max_m);
-            for &r in &s.ranges_m {
-                assert!(
-                    r.is_nan()
-                        || r == f32::INFINITY
-                        || (s.range_min_m..=s.range_max_m).contains(&r),
-                    "range {r}"
-                );
-            }
-            assert!(s.stamp_s.is_finite() && s.stamp_s >= last);
-            last = s.stamp_s;
-            scans.push(s);
-        }
-        scans
     }
 }
 
@@ -333,10 +308,14 @@ mod tests {
 
     #[test]
     fn sim_needs_the_world() {
-        let err = LaserConfig::default().open(None).err().expect("opened");
+        let err = LaserConfig::default()
+            .open(&OpenContext::default())
+            .err()
+            .expect("opened");
         assert!(matches!(err, LaserError::InvalidConfig { .. }));
+        let sim = crate::sim::SimContext::demo();
         let mut l = LaserConfig::default()
-            .open(Some(&SimContext::demo()))
+            .open(&OpenContext::sim(&sim))
             .unwrap();
         assert_eq!(l.name(), "sim");
         conformance::laser_conformance(l.as_mut(), 3);
@@ -364,7 +343,7 @@ mod tests {
             port: "/dev/waymark-no-such-port".to_owned(),
             ..HokuyoConfig::default()
         });
-        let err = c.open(None).err().expect("opened");
+        let err = c.open(&OpenContext::default()).err().expect("opened");
         assert!(matches!(err, LaserError::Open { .. }), "{err:?}");
         assert!(err.to_string().ends_with("/dev/waymark-no-such-port"));
     }

@@ -22,41 +22,47 @@
 //!    accepted detection, never while coasting or searching.
 //!
 //! [`ArucoConfig`] is the plain configuration (it exists in every build); opening it
-//! needs the `opencv` feature.
-
-use std::path::PathBuf;
+//! needs the `opencv` feature. Its camera is a [`CameraConfig`]: a real one through
+//! OpenCV (its intrinsics read from the file the camera config names) or the rendered
+//! camera of the simulated world (its pinhole intrinsics), so that a config can say
+//! "the aruco localizer on the rendered sim camera":
+//!
+//! ```toml
+//! [localizer]
+//! backend = "aruco"
+//! [localizer.camera]
+//! backend = "sim"           # or "opencv" with source = { device = 0 }, intrinsics = "camera.yml"
+//! [localizer.turret]
+//! backend = "sim"           # or "serial" with port = "/dev/ttyUSB0"
+//! ```
+//!
+//! Opening takes the marker database from the [`OpenContext`](crate::OpenContext) (the
+//! map bundle's markers), never from the simulated world.
 
 use serde::{Deserialize, Serialize};
 
+use crate::camera::CameraConfig;
 use crate::tracker::TrackerConfig;
 use crate::turret::TurretConfig;
 
 /// Settings of the `aruco` localizer: `[localizer] backend = "aruco"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ArucoConfig {
-    /// The camera: a device index (`"0"`), a video file or an image sequence
-    /// (`"session/frame_%04d.png"`).
-    pub camera: String,
-    /// Frames per second of a file or image sequence (for their stamps).
-    pub fps_hz: Option<f64>,
-    /// The camera's intrinsics (OpenCV FileStorage YAML with `camera_matrix` and
-    /// `distortion_coefficients`).
-    pub intrinsics: PathBuf,
-    /// The turret.
+    /// The camera (`[localizer.camera]`; default: OpenCV device 0).
+    pub camera: CameraConfig,
+    /// The turret (`[localizer.turret]`; default: the sim turret).
     pub turret: TurretConfig,
     /// Search the region around the previous detections first (much faster).
     pub roi: bool,
-    /// The marker tracker.
+    /// The marker tracker (`[localizer.tracker]`).
     pub tracker: TrackerConfig,
 }
 
 impl Default for ArucoConfig {
     fn default() -> Self {
         Self {
-            camera: "0".to_owned(),
-            fps_hz: None,
-            intrinsics: PathBuf::from("camera.yml"),
+            camera: CameraConfig::default(),
             turret: TurretConfig::default(),
             roi: true,
             tracker: TrackerConfig::default(),
@@ -69,19 +75,19 @@ pub use real::*;
 
 #[cfg(feature = "opencv")]
 mod real {
-    use std::path::PathBuf;
+    use std::sync::{Arc, Mutex};
 
-    use waymark_maps::markers::{MarkerDb, world_from_face};
+    use waymark_maps::markers::world_from_face;
     use waymark_maps::pose::{Pose3, PoseEstimate, lift};
     use waymark_maps::survey::{FaceObservation, RigGeometry, base_from_camera};
 
     use super::ArucoConfig;
+    use crate::camera::{Camera, CameraConfig, CameraError, OpenCvCamera};
     use crate::localizer::{Localizer, LocalizerError, LocalizerStatus};
-    use crate::sim::SimContext;
-    use crate::sim::camera::SharedPanTilt;
+    use crate::open::OpenContext;
+    use crate::sim::camera::{SharedPanTilt, SimCamera};
     use crate::tracker::{MarkerTracker, TrackerOutput, TrackerStatus};
     use crate::turret::Turret;
-    use crate::vision::camera::{Camera, CameraError, CaptureConfig, CaptureSource, OpenCvCamera};
     use crate::vision::detect::{Detector, DetectorConfig, RoiConfig, choose_solution};
     use crate::vision::intrinsics::Intrinsics;
     use crate::vision::mosse::{MosseBridge, MosseConfig};
@@ -160,52 +166,47 @@ mod real {
             }
         }
 
-        /// Opens the configured camera, turret and detector for a marker database.
-        /// The sim turret needs the simulated world (`sim`).
-        pub fn open(
-            config: &ArucoConfig,
-            markers: MarkerDb,
-            rig: RigGeometry,
-            sim: Option<&SimContext>,
-        ) -> Result<Self, LocalizerError> {
-            let device = |what: &'static str| {
-                move |e: &dyn std::fmt::Display| LocalizerError::Device {
-                    device: what,
-                    reason: e.to_string(),
-                }
-            };
-            let source = match config.camera.parse::<i32>() {
-                Ok(index) => CaptureSource::Device(index),
-                Err(_) if config.camera.contains('%') => {
-                    CaptureSource::Images(PathBuf::from(&config.camera))
-                }
-                Err(_) => CaptureSource::File(PathBuf::from(&config.camera)),
-            };
-            let mut capture = CaptureConfig::new(source);
-            capture.fps_hz = config.fps_hz;
-            let camera = OpenCvCamera::open(&capture).map_err(|e| device("camera")(&e))?;
-            let intrinsics =
-                Intrinsics::read(&config.intrinsics).map_err(|e| device("camera")(&e))?;
-            let dictionary = markers
-                .dictionary
-                .parse()
-                .map_err(|e| device("camera")(&e))?;
+        /// Opens the configured camera, turret and detector. The marker database is
+        /// the map bundle's (`ctx.markers`), the geometry `ctx.rig`; a `sim` camera or
+        /// turret reads the simulated world (`ctx.sim`). The rendered sim camera is
+        /// turned by the turret's state before each grab.
+        pub fn open(config: &ArucoConfig, ctx: &OpenContext<'_>) -> Result<Self, LocalizerError> {
+            let markers = ctx
+                .require_markers("localizer", "aruco")
+                .map_err(|reason| LocalizerError::InvalidConfig { reason })?;
+            let (camera, intrinsics, pan_tilt): (Box<dyn Camera>, Intrinsics, _) =
+                match &config.camera {
+                    CameraConfig::Opencv(c) => {
+                        let camera = OpenCvCamera::open(c)?;
+                        (Box::new(camera), Intrinsics::read(&c.intrinsics)?, None)
+                    }
+                    CameraConfig::Sim(c) => {
+                        let sim = ctx
+                            .require_sim("camera", "sim")
+                            .map_err(|reason| CameraError::InvalidConfig { reason })?;
+                        let pan_tilt: SharedPanTilt = Arc::new(Mutex::new((0.0, 0.0)));
+                        let camera =
+                            SimCamera::from_config(sim.clone(), ctx.rig, Arc::clone(&pan_tilt), c)?;
+                        let intrinsics = camera.intrinsics().clone();
+                        (Box::new(camera), intrinsics, Some(pan_tilt))
+                    }
+                };
+            let dictionary = markers.dictionary.parse()?;
             let mut detector_cfg = DetectorConfig::new(dictionary, markers.marker_length_m);
             if config.roi {
                 detector_cfg.roi = Some(RoiConfig::default());
             }
-            let detector =
-                Detector::new(detector_cfg, &intrinsics).map_err(|e| device("camera")(&e))?;
-            let turret = config.turret.open(sim).map_err(|e| device("turret")(&e))?;
-            let tracker = MarkerTracker::new(markers, rig, config.tracker.clone());
+            let detector = Detector::new(detector_cfg, &intrinsics)?;
+            let turret = config.turret.open(ctx)?;
+            let tracker = MarkerTracker::new(markers.clone(), ctx.rig, config.tracker.clone());
             Ok(Self::new(
-                Box::new(camera),
+                camera,
                 turret,
                 detector,
                 &intrinsics,
                 tracker,
-                rig,
-                None,
+                ctx.rig,
+                pan_tilt,
             ))
         }
 
@@ -275,10 +276,7 @@ mod real {
                 return Err(LocalizerError::TimeWentBackwards { now_s, last_s });
             }
             self.last_poll_s = Some(now_s);
-            let state = self.turret.state().map_err(|e| LocalizerError::Device {
-                device: "turret",
-                reason: e.to_string(),
-            })?;
+            let state = self.turret.state()?;
             if let Some(h) = &self.pan_tilt {
                 let mut g = h.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
                 *g = (state.pan_rad, state.tilt_rad);
@@ -292,20 +290,10 @@ mod real {
                     }
                     return Ok(None);
                 }
-                Err(e) => {
-                    return Err(LocalizerError::Device {
-                        device: "camera",
-                        reason: e.to_string(),
-                    });
-                }
+                Err(e) => return Err(e.into()),
             };
-            let detections =
-                self.detector
-                    .detect(&frame.image)
-                    .map_err(|e| LocalizerError::Device {
-                        device: "camera",
-                        reason: e.to_string(),
-                    })?;
+            let image = frame.image.to_mat()?;
+            let detections = self.detector.detect(&image)?;
             self.stats.frames += 1;
             if !detections.is_empty() {
                 self.stats.frames_with_detection += 1;
@@ -343,13 +331,13 @@ mod real {
                 });
                 let bridged = match (of_tracked, out.status) {
                     (Some(d), _) => {
-                        if let Err(e) = mosse.start(&frame.image, &d.corners, d.aruco_id) {
+                        if let Err(e) = mosse.start(&image, &d.corners, d.aruco_id) {
                             tracing::debug!("MOSSE start failed: {e}");
                         }
                         None
                     }
                     (None, TrackerStatus::Coasting { .. }) => {
-                        mosse.bridge(&frame.image).unwrap_or_else(|e| {
+                        mosse.bridge(&image).unwrap_or_else(|e| {
                             tracing::debug!("MOSSE bridge failed: {e}");
                             None
                         })
@@ -364,12 +352,7 @@ mod real {
                     self.stats.bridged += 1;
                 }
             }
-            self.turret
-                .command(command.0, command.1)
-                .map_err(|e| LocalizerError::Device {
-                    device: "turret",
-                    reason: e.to_string(),
-                })?;
+            self.turret.command(command.0, command.1)?;
             if out.flags.handed_over {
                 self.stats.handovers += 1;
             }
@@ -411,16 +394,14 @@ mod tests {
     use waymark_maps::survey::RigGeometry;
 
     use super::*;
+    use crate::camera::{Camera, CameraError, Frame};
     use crate::localizer::{Localizer, LocalizerStatus};
     use crate::sim::camera::{RenderConfig, SharedPanTilt, SimCamera};
     use crate::sim::{Body, SimContext};
     use crate::tracker::{MarkerTracker, TrackerConfig};
     use crate::turret::sim::{SimTurret, SimTurretConfig};
-    use crate::vision::camera::{Camera, CameraError, Frame};
     use crate::vision::detect::{Detector, DetectorConfig, RoiConfig};
     use crate::vision::intrinsics::Intrinsics;
-    use opencv::core::{Scalar, no_array};
-    use opencv::prelude::*;
 
     /// A camera whose lens is covered from `from_s` to `to_s`: the forced loss.
     struct Covered {
@@ -436,13 +417,7 @@ mod tests {
         fn grab(&mut self) -> Result<Frame, CameraError> {
             let mut frame = self.inner.grab()?;
             if (self.from_s..self.to_s).contains(&frame.stamp_s) {
-                frame
-                    .image
-                    .set_to(&Scalar::all(0.0), &no_array())
-                    .map_err(|e| CameraError::Failed {
-                        reason: e.to_string(),
-                        camera: "covered".to_owned(),
-                    })?;
+                frame.image.bytes_mut().fill(0);
             }
             Ok(frame)
         }

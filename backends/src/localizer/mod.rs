@@ -14,6 +14,7 @@
 //! | `aruco` | the turret camera, OpenCV ArUco detection, the marker tracker and the turret (feature `opencv`) | [`aruco`] |
 
 pub mod aruco;
+pub mod conformance;
 pub mod sim;
 
 use serde::{Deserialize, Serialize};
@@ -22,7 +23,9 @@ use waymark_maps::pose::PoseEstimate;
 pub use aruco::ArucoConfig;
 pub use sim::{Blackout, SimLocalizer, SimLocalizerConfig};
 
-use crate::sim::SimContext;
+use crate::camera::CameraError;
+use crate::open::{NotInBuild, OpenContext};
+use crate::turret::TurretError;
 
 /// A source of timestamped pose estimates.
 ///
@@ -68,26 +71,40 @@ pub enum LocalizerStatus {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum LocalizerError {
-    /// The chosen backend is not compiled into this build (or not written yet).
-    /// Retrying does not help: choose another backend or use a build that has it.
-    #[error("the {backend} localizer is not in this build; {hint}")]
-    NotInBuild {
-        /// The backend's name in the config.
-        backend: &'static str,
-        /// What to do instead.
-        hint: &'static str,
+    /// The chosen backend is not compiled into this build. Retrying does not help:
+    /// rebuild with the feature it names, or choose another backend.
+    #[error(transparent)]
+    NotInBuild(#[from] NotInBuild),
+    /// The localizer's camera failed (it cannot be opened, it stopped, a file ended).
+    /// The source says which camera and why; retrying helps only for a device that is
+    /// being plugged back in.
+    #[error("the localizer's camera failed (check `[localizer.camera]` and the device)")]
+    Camera {
+        /// The camera's error.
+        #[source]
+        source: CameraError,
     },
-    /// A device of the localizer failed (the camera stopped, the turret's port
-    /// vanished, the intrinsics cannot be read …). The message says which and why.
-    #[error("the localizer's {device} failed: {reason}")]
-    Device {
-        /// `"camera"` or `"turret"`.
-        device: &'static str,
-        /// What went wrong.
-        reason: String,
+    /// The localizer's turret failed (its port cannot be opened or vanished, it went
+    /// silent). The source says which and why; see [`TurretError::is_transient`].
+    #[error("the localizer's turret failed (check `[localizer.turret]` and the device)")]
+    Turret {
+        /// The turret's error.
+        #[source]
+        source: TurretError,
+    },
+    /// Marker detection cannot be set up or failed on a frame (the intrinsics cannot be
+    /// read, the marker database names an unknown dictionary, OpenCV failed). Retrying
+    /// does not help: fix the file the source names.
+    #[cfg(feature = "opencv")]
+    #[error("the localizer cannot detect markers")]
+    Vision {
+        /// The detector's error.
+        #[source]
+        source: crate::vision::VisionError,
     },
     /// The configuration cannot work (a negative rate, a sim backend without a
-    /// simulated world …). Retrying does not help: fix the configuration.
+    /// simulated world, the aruco backend without a marker database …). Retrying does
+    /// not help: fix the configuration.
     #[error("invalid localizer configuration: {reason}")]
     InvalidConfig {
         /// What is wrong.
@@ -104,9 +121,28 @@ pub enum LocalizerError {
     },
 }
 
+impl From<CameraError> for LocalizerError {
+    fn from(source: CameraError) -> Self {
+        Self::Camera { source }
+    }
+}
+
+impl From<TurretError> for LocalizerError {
+    fn from(source: TurretError) -> Self {
+        Self::Turret { source }
+    }
+}
+
+#[cfg(feature = "opencv")]
+impl From<crate::vision::VisionError> for LocalizerError {
+    fn from(source: crate::vision::VisionError) -> Self {
+        Self::Vision { source }
+    }
+}
+
 /// Picks and configures a localizer backend: `[localizer] backend = "sim"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "backend", rename_all = "snake_case")]
+#[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
 pub enum LocalizerConfig {
     /// The simulated localizer (always available).
     Sim(SimLocalizerConfig),
@@ -122,181 +158,175 @@ impl Default for LocalizerConfig {
 }
 
 impl LocalizerConfig {
-    /// Opens the configured backend. Sim backends need the simulated world and body
-    /// (`sim`); real backends ignore it.
-    pub fn open(&self, sim: Option<&SimContext>) -> Result<Box<dyn Localizer>, LocalizerError> {
+    /// The backend's name in the config.
+    pub fn backend(&self) -> &'static str {
+        match self {
+            Self::Sim(_) => "sim",
+            Self::Aruco(_) => "aruco",
+        }
+    }
+
+    /// Opens the configured backend with what it needs from `ctx`:
+    /// - `sim` reads the simulated world and body (`ctx.sim`);
+    /// - `aruco` takes the marker database of the map bundle (`ctx.markers`) and the rig
+    ///   (`ctx.rig`), and opens its camera and turret with the same context (a `sim`
+    ///   camera or turret needs `ctx.sim`).
+    ///
+    /// A part that is missing is [`LocalizerError::InvalidConfig`] naming it.
+    pub fn open(&self, ctx: &OpenContext<'_>) -> Result<Box<dyn Localizer>, LocalizerError> {
+        let invalid = |reason| LocalizerError::InvalidConfig { reason };
         match self {
             Self::Sim(config) => {
-                let sim = sim.ok_or_else(|| LocalizerError::InvalidConfig {
-                    reason: "the sim localizer needs the simulated world".to_owned(),
-                })?;
+                let sim = ctx.require_sim("localizer", "sim").map_err(invalid)?;
                 Ok(Box::new(SimLocalizer::new(sim.clone(), config.clone())?))
             }
-            Self::Aruco(_) => {
-                let markers = sim.map(|s| s.world.markers.clone());
-                self.open_with(sim, markers, waymark_maps::survey::RigGeometry::default())
-            }
-        }
-    }
-
-    /// Opens the configured backend with the marker database (from the map bundle) and
-    /// the rig; the `aruco` backend needs both, the sim backend ignores them.
-    pub fn open_with(
-        &self,
-        sim: Option<&SimContext>,
-        markers: Option<waymark_maps::markers::MarkerDb>,
-        rig: waymark_maps::survey::RigGeometry,
-    ) -> Result<Box<dyn Localizer>, LocalizerError> {
-        match self {
-            Self::Sim(_) => self.open(sim),
             #[cfg(feature = "opencv")]
-            Self::Aruco(config) => {
-                let markers = markers.ok_or_else(|| LocalizerError::InvalidConfig {
-                    reason: "the aruco localizer needs the marker database".to_owned(),
-                })?;
-                Ok(Box::new(aruco::ArucoLocalizer::open(
-                    config, markers, rig, sim,
-                )?))
-            }
+            Self::Aruco(config) => Ok(Box::new(aruco::ArucoLocalizer::open(config, ctx)?)),
             #[cfg(not(feature = "opencv"))]
-            Self::Aruco(_) => {
-                let _ = (markers, rig);
-                Err(LocalizerError::NotInBuild {
-                    backend: "aruco",
-                    hint: "rebuild waymark with `--features opencv` (or `full`), or choose backend = \"sim\"",
-                })
+            Self::Aruco(_) => Err(NotInBuild {
+                kind: "localizer",
+                backend: "aruco",
+                feature: Some("opencv"),
             }
+            .into()),
         }
-    }
-}
-
-/// The conformance suite every localizer backend must pass (STYLE: one per trait).
-#[cfg(test)]
-pub(crate) mod conformance {
-    use super::*;
-    use waymark_maps::pose::heading;
-
-    /// What the suite saw, for backend-specific checks.
-    pub(crate) struct Seen {
-        pub(crate) estimates: Vec<(f64, PoseEstimate)>,
-        pub(crate) statuses: Vec<LocalizerStatus>,
-    }
-
-    /// Polls `l` from `start_s` for `duration_s` every `dt_s`, calling `between(t)`
-    /// before each poll (to move a simulated body, say), and checks the contract of
-    /// [`Localizer`]: stamps never in the future and strictly increasing, finite poses,
-    /// quality in `[0, 1]`, the status agreeing with what `poll` returned, and time going
-    /// backwards rejected without effect.
-    pub(crate) fn localizer_conformance(
-        l: &mut dyn Localizer,
-        start_s: f64,
-        duration_s: f64,
-        dt_s: f64,
-        mut between: impl FnMut(f64),
-    ) -> Seen {
-        assert!(!l.name().is_empty());
-        let mut seen = Seen {
-            estimates: Vec::new(),
-            statuses: Vec::new(),
-        };
-        let mut last_stamp = f64::NEG_INFINITY;
-        let n = (duration_s / dt_s).round() as usize;
-        for i in 0..=n {
-            let now = start_s + i as f64 * dt_s;
-            between(now);
-            let got = l.poll(now).expect("poll failed");
-            let status = l.status();
-            if let Some(e) = got {
-                assert!(
-                    e.stamp_s <= now + 1e-9,
-                    "stamp {} after now {now}",
-                    e.stamp_s
-                );
-                assert!(e.stamp_s > last_stamp, "stamps not increasing");
-                last_stamp = e.stamp_s;
-                assert!((0.0..=1.0).contains(&e.quality), "quality {}", e.quality);
-                assert!(
-                    e.world_from_base
-                        .translation
-                        .vector
-                        .iter()
-                        .all(|v| v.is_finite())
-                );
-                assert!(heading(&e.world_from_base).is_finite());
-                assert!(
-                    matches!(status, LocalizerStatus::Tracking { marker_id } if Some(marker_id) == e.marker_id),
-                    "estimate {e:?} but status {status:?}"
-                );
-                seen.estimates.push((now, e));
-            }
-            seen.statuses.push(status);
-        }
-        let end = start_s + n as f64 * dt_s;
-        let before = l.status();
-        assert!(matches!(
-            l.poll(end - 1.0),
-            Err(LocalizerError::TimeWentBackwards { .. })
-        ));
-        assert!(matches!(
-            l.poll(f64::NAN),
-            Err(LocalizerError::TimeWentBackwards { .. })
-        ));
-        assert_eq!(l.status(), before);
-        seen
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::SimContext;
 
     #[cfg(not(feature = "opencv"))]
     #[test]
     fn aruco_says_which_feature_it_needs() {
         let err = LocalizerConfig::Aruco(Box::default())
-            .open(None)
+            .open(&OpenContext::default())
             .err()
             .expect("aruco opened");
-        let msg = err.to_string();
-        assert!(
-            msg.starts_with(
-                "the aruco localizer is not in this build; rebuild waymark with `--features opencv`"
-            ),
-            "{msg}"
+        assert!(matches!(err, LocalizerError::NotInBuild(_)));
+        assert_eq!(
+            err.to_string(),
+            "the aruco localizer is not in this build; rebuild waymark with `--features opencv`"
         );
     }
 
     #[cfg(feature = "opencv")]
     #[test]
-    fn aruco_without_a_camera_or_markers_is_a_clear_error() {
+    fn aruco_without_markers_or_a_camera_is_a_clear_error_with_its_source() {
         let err = LocalizerConfig::Aruco(Box::default())
-            .open_with(None, None, waymark_maps::survey::RigGeometry::default())
+            .open(&OpenContext::default())
             .err()
             .expect("aruco opened");
         assert!(err.to_string().contains("marker database"), "{err}");
         let cfg = ArucoConfig {
-            camera: "/nonexistent/frame_%04d.png".to_owned(),
+            camera: crate::camera::CameraConfig::Opencv(crate::camera::OpenCvCameraConfig {
+                source: crate::camera::CameraSource::Images("/nonexistent/frame_%04d.png".into()),
+                ..Default::default()
+            }),
             ..ArucoConfig::default()
         };
+        let sim = SimContext::demo();
         let err = LocalizerConfig::Aruco(Box::new(cfg))
-            .open(Some(&SimContext::demo()))
+            .open(&OpenContext::sim(&sim))
             .err()
             .expect("aruco opened");
+        assert!(matches!(err, LocalizerError::Camera { .. }), "{err:?}");
         assert!(
             err.to_string().starts_with("the localizer's camera failed"),
             "{err}"
         );
+        // The camera's own error is kept, not flattened into a string.
+        let source = std::error::Error::source(&err).expect("no source");
+        assert!(source.to_string().contains("/nonexistent"), "{source}");
+        // The rendered sim camera needs the simulated world.
+        let cfg = ArucoConfig {
+            camera: crate::camera::CameraConfig::Sim(Default::default()),
+            ..ArucoConfig::default()
+        };
+        let markers = sim.world.markers.clone();
+        let ctx = OpenContext {
+            markers: Some(&markers),
+            ..OpenContext::default()
+        };
+        let err = LocalizerConfig::Aruco(Box::new(cfg))
+            .open(&ctx)
+            .err()
+            .expect("aruco opened");
+        assert!(matches!(err, LocalizerError::Camera { .. }), "{err:?}");
+        let source = std::error::Error::source(&err).expect("no source");
+        assert!(source.to_string().contains("simulated world"), "{source}");
+    }
+
+    /// The `aruco` localizer on the rendered sim camera, all through the config, passes
+    /// the localizer suite while the wearer walks the demo corridor; its marker database
+    /// is the bundle's (a copy, not the simulated world's).
+    #[cfg(feature = "opencv")]
+    #[test]
+    fn aruco_conformance_on_the_rendered_camera() {
+        use crate::sim::Body;
+        use waymark_maps::pose::{Pose3, pose2};
+        use waymark_maps::survey::RigGeometry;
+        let sim = SimContext::demo();
+        let bundle_markers = sim.world.markers.clone();
+        let ctx = OpenContext {
+            sim: Some(&sim),
+            markers: Some(&bundle_markers),
+            rig: RigGeometry {
+                base_from_turret: Pose3::translation(0.0, 0.0, 1.75),
+                camera_offset_m: nalgebra::Vector3::new(0.03, 0.0, 0.05),
+            },
+        };
+        let config: LocalizerConfig = serde_json::from_str(
+            r#"{"backend":"aruco","camera":{"backend":"sim"},"turret":{"backend":"sim"}}"#,
+        )
+        .unwrap();
+        let mut l = config.open(&ctx).unwrap();
+        assert_eq!(l.name(), "aruco");
+        let (x0, y) = (3.0, 1.075);
+        let body = sim.body.clone();
+        let seen = conformance::localizer_conformance(l.as_mut(), 0.0, 3.0, 1.0 / 15.0, |t| {
+            body.set(Body {
+                pose: pose2(x0 + t, y, 0.0),
+                stamp_s: t,
+            });
+        });
+        let n = seen.statuses.len();
+        println!(
+            "aruco on the rendered camera: {} poses in {n} polls",
+            seen.estimates.len()
+        );
+        assert!(
+            seen.estimates.len() * 4 >= n,
+            "{} poses in {n} frames",
+            seen.estimates.len()
+        );
+        for (_, e) in &seen.estimates {
+            let x = x0 + e.stamp_s;
+            let p = e.world_from_base.translation.vector;
+            assert!(
+                (p.x - x).hypot(p.y - y) < 0.3,
+                "pose {p:?} at {} s, truth ({x}, {y})",
+                e.stamp_s
+            );
+        }
     }
 
     #[test]
     fn sim_needs_the_world() {
-        let err = LocalizerConfig::default().open(None).err().expect("opened");
+        let err = LocalizerConfig::default()
+            .open(&OpenContext::default())
+            .err()
+            .expect("opened");
         assert!(matches!(err, LocalizerError::InvalidConfig { .. }));
-        assert!(
-            LocalizerConfig::default()
-                .open(Some(&SimContext::demo()))
-                .is_ok()
-        );
+        assert!(err.to_string().contains("simulated world"), "{err}");
+        let sim = SimContext::demo();
+        let mut l = LocalizerConfig::default()
+            .open(&OpenContext::sim(&sim))
+            .unwrap();
+        assert_eq!(l.name(), "sim");
+        conformance::localizer_conformance(l.as_mut(), 0.0, 1.0, 0.05, |_| {});
     }
 
     #[test]
@@ -304,11 +334,15 @@ mod tests {
         let c: LocalizerConfig = serde_json::from_str(r#"{"backend":"aruco"}"#).unwrap();
         assert_eq!(c, LocalizerConfig::Aruco(Box::default()));
         let c: LocalizerConfig =
-            serde_json::from_str(r#"{"backend":"aruco","camera":"1","roi":false}"#).unwrap();
+            serde_json::from_str(r#"{"backend":"aruco","camera":{"backend":"sim"},"roi":false}"#)
+                .unwrap();
         let LocalizerConfig::Aruco(a) = c else {
             panic!("not aruco")
         };
-        assert_eq!((a.camera.as_str(), a.roi), ("1", false));
+        assert_eq!(
+            (&a.camera, a.roi),
+            (&crate::camera::CameraConfig::Sim(Default::default()), false)
+        );
         let c: LocalizerConfig =
             serde_json::from_str(r#"{"backend":"sim","latency_s":0.2}"#).unwrap();
         let LocalizerConfig::Sim(s) = c else {

@@ -490,6 +490,41 @@ impl SimCamera {
         }
     }
 
+    /// The camera of a [`SimCameraConfig`](crate::camera::SimCameraConfig): a pinhole
+    /// of its size and focal length, the default rendering with its noise and blur.
+    pub fn from_config(
+        context: SimContext,
+        rig: RigGeometry,
+        pan_tilt: SharedPanTilt,
+        config: &crate::camera::SimCameraConfig,
+    ) -> Result<Self, CameraError> {
+        config.validate()?;
+        let [fx, fy, cx, cy] = config.pinhole();
+        let render = RenderConfig {
+            width_px: config.width_px,
+            height_px: config.height_px,
+            noise_sigma: config.noise_sigma,
+            blur_sigma_px: config.blur_sigma_px,
+            noise_seed: config.seed,
+            ..RenderConfig::default()
+        };
+        render.check().map_err(|e| CameraError::InvalidConfig {
+            reason: e.to_string(),
+        })?;
+        Ok(Self::new(
+            context,
+            rig,
+            pan_tilt,
+            Intrinsics::pinhole(fx, fy, cx, cy),
+            render,
+        ))
+    }
+
+    /// The handle its pan and tilt are read from at each grab.
+    pub fn pan_tilt(&self) -> SharedPanTilt {
+        Arc::clone(&self.pan_tilt)
+    }
+
     /// The intrinsics frames are rendered with (give them to the detector).
     pub fn intrinsics(&self) -> &Intrinsics {
         &self.intrinsics
@@ -519,9 +554,10 @@ impl Camera for SimCamera {
             &self.intrinsics,
             &config,
         )
+        .and_then(crate::camera::Image::from_mat)
         .map_err(|e| CameraError::Failed {
-            reason: e.to_string(),
             camera: self.name().to_string(),
+            source: Arc::new(e),
         })?;
         let index = self.index;
         self.index += 1;
@@ -1114,7 +1150,7 @@ mod tests {
         );
         let frame = cam.grab().unwrap();
         assert_eq!((frame.index, frame.stamp_s), (0, 12.5));
-        let found = detector().detect(&frame.image).unwrap();
+        let found = detector().detect(&frame.image.to_mat().unwrap()).unwrap();
         let d = found
             .iter()
             .find(|d| d.aruco_id == face.aruco_id)
@@ -1129,7 +1165,7 @@ mod tests {
         *pan_tilt.lock().unwrap() = (std::f64::consts::PI, 0.0);
         let frame = cam.grab().unwrap();
         assert_eq!(frame.index, 1);
-        let found = detector().detect(&frame.image).unwrap();
+        let found = detector().detect(&frame.image.to_mat().unwrap()).unwrap();
         assert!(found.iter().all(|d| d.aruco_id != face.aruco_id) || found.is_empty());
     }
 

@@ -9,14 +9,21 @@
 //! | `backend` | what | where |
 //! |---|---|---|
 //! | `dir` | one file per bundle in a local directory, saved atomically (embedded default) | [`dir`] |
-//! | `http` | the map server over HTTP | not in this build yet |
+//! | `http` | the map server over HTTP | not written yet: [`StoreError::NotInBuild`] |
+//!
+//! A store needs nothing but its config to open ([`StoreConfig::open`]); a store in
+//! another crate (the HTTP client of the map server) implements [`MapStore`] and runs
+//! `conformance::store_conformance` (feature `testing`).
 
+pub mod conformance;
 pub mod dir;
 
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 use waymark_maps::bundle::{BundleError, MapBundle};
+
+use crate::open::NotInBuild;
 
 pub use dir::DirStore;
 
@@ -103,19 +110,15 @@ pub enum StoreError {
         source: std::io::Error,
     },
     /// The chosen backend is not compiled into this build (or not written yet).
-    /// Retrying does not help: choose another backend.
-    #[error("the {backend} map store is not in this build yet; {hint}")]
-    NotInBuild {
-        /// The backend's name in the config.
-        backend: &'static str,
-        /// What to do instead.
-        hint: &'static str,
-    },
+    /// Retrying does not help: rebuild with the feature it names, or choose another
+    /// backend.
+    #[error(transparent)]
+    NotInBuild(#[from] NotInBuild),
 }
 
 /// Picks and configures a map store backend: `[store] backend = "dir"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "backend", rename_all = "snake_case")]
+#[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
 pub enum StoreConfig {
     /// A local directory (created if missing).
     Dir {
@@ -134,10 +137,12 @@ impl StoreConfig {
     pub fn open(&self) -> Result<Box<dyn MapStore>, StoreError> {
         match self {
             Self::Dir { path } => Ok(Box::new(DirStore::open(path)?)),
-            Self::Http { .. } => Err(StoreError::NotInBuild {
+            Self::Http { .. } => Err(NotInBuild {
+                kind: "map store",
                 backend: "http",
-                hint: "use backend = \"dir\" with a shared directory for now",
-            }),
+                feature: None,
+            }
+            .into()),
         }
     }
 }
@@ -176,80 +181,6 @@ pub fn validate_name(name: &str) -> Result<(), StoreError> {
     }
 }
 
-/// The conformance suite every map store backend must pass (STYLE: one per trait), and
-/// sample bundles for it.
-#[cfg(test)]
-pub(crate) mod conformance {
-    use super::*;
-    use waymark_maps::bundle::Provenance;
-    use waymark_maps::graph::PathGraph;
-
-    /// A small valid bundle: the demo building without a path graph, stamped `created_at`.
-    pub(crate) fn sample_bundle(created_at: &str) -> MapBundle {
-        let b = crate::sim::demo_building();
-        MapBundle::new(
-            Provenance {
-                created_at: created_at.to_owned(),
-                tool_version: "waymark-backends tests".to_owned(),
-                source: "demo building".to_owned(),
-                notes: Vec::new(),
-            },
-            b.grid,
-            PathGraph::default(),
-            b.destinations,
-            b.markers,
-        )
-    }
-
-    /// Checks the contract of [`MapStore`] on a store that starts empty.
-    pub(crate) fn store_conformance(s: &dyn MapStore) {
-        assert_eq!(s.list().unwrap(), Vec::new());
-        assert!(matches!(
-            s.load("demo"),
-            Err(StoreError::NotFound { name, .. }) if name == "demo"
-        ));
-        let a = sample_bundle("2026-01-01T00:00:00Z");
-        let b = sample_bundle("2026-02-02T00:00:00Z");
-        s.save("zeta-floor_2", &a).unwrap();
-        s.save("demo", &a).unwrap();
-        s.save("Alpha.v1", &a).unwrap();
-        assert_eq!(s.load("demo").unwrap(), a);
-        // Saving again replaces.
-        s.save("demo", &b).unwrap();
-        assert_eq!(s.load("demo").unwrap(), b);
-        let list = s.list().unwrap();
-        let names: Vec<&str> = list.iter().map(|i| i.name.as_str()).collect();
-        assert_eq!(names, ["Alpha.v1", "demo", "zeta-floor_2"]);
-        let demo = &list[1];
-        assert_eq!(demo.format_version, waymark_maps::bundle::FORMAT_VERSION);
-        assert_eq!(demo.created_at, "2026-02-02T00:00:00Z");
-        assert_eq!(demo.size_bytes, b.to_json_bytes().unwrap().len() as u64);
-        for bad in [
-            "",
-            "../demo",
-            "a/b",
-            "a\\b",
-            "..",
-            ".hidden",
-            "x..y",
-            "caf\u{e9}",
-            "a b",
-        ] {
-            assert!(
-                matches!(s.save(bad, &a), Err(StoreError::InvalidName { .. })),
-                "saved {bad:?}"
-            );
-            assert!(matches!(s.load(bad), Err(StoreError::InvalidName { .. })));
-        }
-        assert!(matches!(
-            s.save(&"n".repeat(MAX_NAME_LEN + 1), &a),
-            Err(StoreError::InvalidName { .. })
-        ));
-        s.save(&"n".repeat(MAX_NAME_LEN), &a).unwrap();
-        assert_eq!(s.list().unwrap().len(), 4);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -283,9 +214,11 @@ mod tests {
         .open()
         .err()
         .expect("http opened");
+        assert!(matches!(err, StoreError::NotInBuild(_)));
         assert!(
             err.to_string()
-                .starts_with("the http map store is not in this build yet; ")
+                .starts_with("the http map store is not in this build; "),
+            "{err}"
         );
     }
 

@@ -43,6 +43,7 @@
 //! | `serial` | the paper's firmware over a serial port (`<pan>,<tilt>;`) | [`serial`] |
 //! | `sim` | the firmware model in the run's simulated time | [`sim`] |
 
+pub mod conformance;
 #[cfg(test)]
 pub(crate) mod firmware;
 pub mod serial;
@@ -53,7 +54,7 @@ use serde::{Deserialize, Serialize};
 pub use serial::{SerialTurret, SerialTurretConfig};
 pub use sim::{SimTurret, SimTurretConfig};
 
-use crate::sim::SimContext;
+use crate::open::OpenContext;
 
 /// The firmware's pan that points straight ahead, degrees.
 pub const PAN_FORWARD_DEG: f64 = 180.0;
@@ -159,7 +160,7 @@ pub fn limit_tilt_deg(target_deg: f64) -> Option<f64> {
 
 /// The firmware's controller settings (plain data; the defaults are the paper's).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct Dynamics {
     /// Proportional gain per control tick (default 0.7, the paper's best; `Ki = Kd = 0`).
     pub kp: f64,
@@ -455,7 +456,7 @@ impl TurretError {
 
 /// Picks and configures a turret backend: `[turret] backend = "serial"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "backend", rename_all = "snake_case")]
+#[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TurretConfig {
     /// The paper's turret firmware over a serial port.
     Serial(SerialTurretConfig),
@@ -470,106 +471,26 @@ impl Default for TurretConfig {
 }
 
 impl TurretConfig {
-    /// Opens the configured backend. The sim backend needs the simulated world for its
-    /// clock (`sim`); the serial backend ignores it and opens the port.
-    pub fn open(&self, sim: Option<&SimContext>) -> Result<Box<dyn Turret>, TurretError> {
+    /// The backend's name in the config.
+    pub fn backend(&self) -> &'static str {
+        match self {
+            Self::Serial(_) => "serial",
+            Self::Sim(_) => "sim",
+        }
+    }
+
+    /// Opens the configured backend. The sim backend runs on the simulated world's clock
+    /// (`ctx.sim`); the serial backend ignores the context and opens the port.
+    pub fn open(&self, ctx: &OpenContext<'_>) -> Result<Box<dyn Turret>, TurretError> {
         match self {
             Self::Serial(config) => Ok(Box::new(SerialTurret::open(config.clone())?)),
             Self::Sim(config) => {
-                let sim = sim.ok_or_else(|| TurretError::InvalidConfig {
-                    reason: "the sim turret needs the simulated world's clock".to_owned(),
-                })?;
+                let sim = ctx
+                    .require_sim("turret", "sim")
+                    .map_err(|reason| TurretError::InvalidConfig { reason })?;
                 Ok(Box::new(SimTurret::new(sim.clone(), config.clone())?))
             }
         }
-    }
-}
-
-/// The conformance suite every turret backend must pass (STYLE: one per trait).
-#[cfg(test)]
-pub(crate) mod conformance {
-    use super::*;
-
-    const DEG: f64 = std::f64::consts::PI / 180.0;
-    /// 1° and a hair: `settled` compares firmware degrees, these compare radians.
-    const TOL: f64 = 1.001 * DEG;
-
-    /// Polls `t` (letting `pass(dt_s)` time go by between polls) until `done` holds or
-    /// `limit_s` of the backend's time has passed; returns the states seen. Checks on
-    /// every state: the angles are within the limits and stamps never decrease.
-    pub(crate) fn poll_until(
-        t: &mut dyn Turret,
-        pass: &mut dyn FnMut(f64),
-        limit_s: f64,
-        done: &mut dyn FnMut(&TurretState) -> bool,
-    ) -> Vec<TurretState> {
-        let mut seen: Vec<TurretState> = Vec::new();
-        let first = t.state().expect("state failed");
-        let start = first.stamp_s;
-        seen.push(first);
-        loop {
-            let s = *seen.last().expect("a state");
-            assert!(s.pan_rad.abs() <= 170.0 * DEG + 1e-9, "pan {s:?}");
-            assert!(
-                (-70.0 * DEG - 1e-9..=90.0 * DEG + 1e-9).contains(&s.tilt_rad),
-                "tilt {s:?}"
-            );
-            if done(&s) || s.stamp_s - start > limit_s {
-                return seen;
-            }
-            pass(0.01);
-            let next = t.state().expect("state failed");
-            assert!(next.stamp_s >= s.stamp_s, "stamps went backwards");
-            seen.push(next);
-        }
-    }
-
-    /// Checks the contract of [`Turret`]: a name; good commands settle within 1° in
-    /// 2 s; targets go through the limits (tilt clamped, pan beyond 170° the long way);
-    /// jump and reset; non-finite angles refused. `pass(dt_s)` lets `dt_s` seconds of
-    /// the backend's time go by (sleeps for a real device, advances a sim clock).
-    pub(crate) fn turret_conformance(t: &mut dyn Turret, pass: &mut dyn FnMut(f64)) {
-        assert!(!t.name().is_empty());
-        let settle = |t: &mut dyn Turret, pass: &mut dyn FnMut(f64)| {
-            let seen = poll_until(t, pass, 2.0, &mut |s| s.settled);
-            *seen.last().expect("a state")
-        };
-
-        t.command(30.0 * DEG, 20.0 * DEG).expect("command");
-        let s = settle(t, pass);
-        assert!(s.settled, "did not settle: {s:?}");
-        assert!((s.pan_rad - 30.0 * DEG).abs() <= TOL, "{s:?}");
-        assert!((s.tilt_rad - 20.0 * DEG).abs() <= TOL, "{s:?}");
-
-        // Tilt beyond its limit is clamped; pan behind the wearer on the left (+175°)
-        // goes to the nearer limit, +170°.
-        t.command(175.0 * DEG, 120.0 * DEG).expect("command");
-        let s = settle(t, pass);
-        assert!((s.target_tilt_rad - 90.0 * DEG).abs() < 1e-9, "{s:?}");
-        assert!((s.target_pan_rad - 170.0 * DEG).abs() < 1e-9, "{s:?}");
-        assert!(s.settled, "{s:?}");
-
-        // Jump keeps the tilt target.
-        t.jump_pan(-45.0 * DEG).expect("jump");
-        let s = settle(t, pass);
-        assert!((s.target_pan_rad + 45.0 * DEG).abs() < 1e-9, "{s:?}");
-        assert!((s.target_tilt_rad - 90.0 * DEG).abs() < 1e-9, "{s:?}");
-        assert!((s.pan_rad + 45.0 * DEG).abs() <= TOL && s.settled, "{s:?}");
-
-        t.reset().expect("reset");
-        let s = settle(t, pass);
-        assert!(s.target_pan_rad.abs() < 1e-9 && s.target_tilt_rad.abs() < 1e-9);
-        assert!(s.settled && s.pan_rad.abs() <= TOL, "{s:?}");
-
-        for bad in [f64::NAN, f64::INFINITY] {
-            let err = t.command(bad, 0.0).expect_err("accepted a non-finite pan");
-            assert!(matches!(err, TurretError::InvalidCommand { .. }), "{err:?}");
-            let err = t.jump_pan(bad).expect_err("accepted a non-finite jump");
-            assert!(matches!(err, TurretError::InvalidCommand { .. }), "{err:?}");
-        }
-        // A refused command changed nothing.
-        let s = t.state().expect("state");
-        assert!(s.target_pan_rad.abs() < 1e-9, "{s:?}");
     }
 }
 
@@ -730,13 +651,16 @@ mod tests {
 
     #[test]
     fn sim_needs_the_world_and_a_missing_port_is_an_open_error() {
-        let err = TurretConfig::default().open(None).err().expect("opened");
+        let err = TurretConfig::default()
+            .open(&OpenContext::default())
+            .err()
+            .expect("opened");
         assert!(matches!(err, TurretError::InvalidConfig { .. }), "{err:?}");
         let c = TurretConfig::Serial(SerialTurretConfig {
             port: "/dev/waymark-no-such-port".to_owned(),
             ..SerialTurretConfig::default()
         });
-        let err = c.open(None).err().expect("opened");
+        let err = c.open(&OpenContext::default()).err().expect("opened");
         assert!(matches!(err, TurretError::Open { .. }), "{err:?}");
         assert!(err.to_string().ends_with("/dev/waymark-no-such-port"));
     }

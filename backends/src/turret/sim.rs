@@ -21,7 +21,7 @@ pub const MAX_CATCH_UP_TICKS: u64 = 1000;
 
 /// Settings of the simulated turret (all have defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SimTurretConfig {
     /// The firmware's controller (default: the paper's `Kp = 0.7` at 50 Hz).
     pub dynamics: Dynamics,
@@ -183,7 +183,7 @@ mod tests {
     fn sim_through_the_config() {
         let sim = SimContext::demo();
         let mut t = crate::turret::TurretConfig::default()
-            .open(Some(&sim))
+            .open(&crate::OpenContext::sim(&sim))
             .unwrap();
         assert_eq!(t.name(), "sim");
         turret_conformance(t.as_mut(), &mut passer(&sim));

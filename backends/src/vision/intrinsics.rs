@@ -38,6 +38,14 @@ impl Intrinsics {
         let bad = |reason: String| VisionError::Intrinsics {
             reason,
             path: path.to_path_buf(),
+            source: None,
+        };
+        let cv_bad = |reason: &'static str| {
+            move |e: opencv::Error| VisionError::Intrinsics {
+                reason: reason.to_owned(),
+                path: path.to_path_buf(),
+                source: Some(e),
+            }
         };
         if !path.is_file() {
             return Err(bad("no such file".into()));
@@ -45,10 +53,10 @@ impl Intrinsics {
         let name = path
             .to_str()
             .ok_or_else(|| bad("the path is not UTF-8".into()))?;
-        // FileStorage throws on a malformed file; keep OpenCV's message.
+        // FileStorage throws on a malformed file; keep OpenCV's error as the source.
         let fs = FileStorage::new(name, FileStorage_Mode::READ as i32, "")
-            .map_err(|e| bad(format!("not OpenCV FileStorage ({})", e.message)))?;
-        if !fs.is_opened().map_err(|e| bad(e.message))? {
+            .map_err(cv_bad("not OpenCV FileStorage"))?;
+        if !fs.is_opened().map_err(cv_bad("OpenCV cannot open it"))? {
             return Err(bad("OpenCV cannot open it".into()));
         }
         let k = read_mat(&fs, "camera_matrix", path)?;
@@ -113,22 +121,20 @@ fn read_mat(fs: &FileStorage, key: &'static str, path: &Path) -> Result<Vec<f64>
     if node.empty().map_err(|_| missing())? {
         return Err(missing());
     }
-    let bad = |reason: String| VisionError::Intrinsics {
-        reason: format!("{key}: {reason}"),
+    let bad = |e: opencv::Error| VisionError::Intrinsics {
+        reason: format!("{key} is not a matrix of numbers"),
         path: path.to_path_buf(),
+        source: Some(e),
     };
-    let m = node.mat().map_err(|e| bad(e.message))?;
+    let m = node.mat().map_err(bad)?;
     if m.empty() {
         return Ok(Vec::new());
     }
     let mut m64 = Mat::default();
     m.convert_to(&mut m64, opencv::core::CV_64F, 1.0, 0.0)
-        .map_err(|e| bad(e.message))?;
-    let m64 = m64.reshape(1, 1).map_err(|e| bad(e.message))?;
-    let values = m64
-        .data_typed::<f64>()
-        .map_err(|e| bad(e.message))?
-        .to_vec();
+        .map_err(bad)?;
+    let m64 = m64.reshape(1, 1).map_err(bad)?;
+    let values = m64.data_typed::<f64>().map_err(bad)?.to_vec();
     Ok(values)
 }
 

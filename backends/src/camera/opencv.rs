@@ -1,130 +1,97 @@
-//! Cameras: a source of timestamped frames.
-//!
-//! [`OpenCvCamera`] reads OpenCV `VideoCapture`: a device index (`/dev/videoN`), a video
+//! The `opencv` camera: OpenCV `VideoCapture` of a device index (`/dev/videoN`), a video
 //! file, or an image sequence such as `session/frame_%04d.png` (OpenCV's `CAP_IMAGES`),
 //! so that a recorded session replays through exactly the code that runs live.
 //!
 //! A reader thread owns the capture and hands frames over, so that
-//! [`Camera::grab`] can give up after [`CaptureConfig::stall_timeout_s`] (0.5 s by
+//! [`Camera::grab`] can give up after [`OpenCvCameraConfig::stall_timeout_s`] (0.5 s by
 //! default) instead of blocking inside the driver: a camera that stops delivering is
 //! reported as [`CameraError::Stalled`]. From a device the newest frame wins (older
 //! ones are dropped, so a slow consumer never sees a stale queue); from a file every
 //! frame is delivered in order.
+//!
+//! Frames keep the `Mat` OpenCV decoded ([`Image::from_mat`]), and [`Image::to_mat`]
+//! hands it to the detector without a copy.
 
+use std::borrow::Cow;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use opencv::core::Mat;
+use opencv::core::{self, Mat, Vec3b};
 use opencv::prelude::*;
-use opencv::videoio;
+use opencv::{imgproc, videoio};
 
-/// One image from a camera.
-#[derive(Debug)]
-pub struct Frame {
-    /// The image as OpenCV delivered it: BGR (3 channels) or grey (1 channel).
-    pub image: Mat,
-    /// When the frame was taken, seconds: for a device the host's monotonic clock at
-    /// grab, relative to the camera's clock origin; for a file, `index / fps`.
-    pub stamp_s: f64,
-    /// 0 for the first frame delivered by the source, then +1 per frame read (a device
-    /// may skip numbers when a slow consumer lets frames be dropped).
-    pub index: u64,
-}
+use super::{
+    Camera, CameraError, CameraSource, Frame, Image, OpenCvCameraConfig, PixelFormat, Pixels,
+    SourceError,
+};
+use crate::vision::VisionError;
 
-/// A source of frames.
-///
-/// `Send`, so a localizer can run it on its own thread.
-pub trait Camera: Send {
-    /// The camera's name, for logs and errors (the device or the path).
-    fn name(&self) -> &str;
-
-    /// The next frame; blocks at most the stall timeout.
-    fn grab(&mut self) -> Result<Frame, CameraError>;
-}
-
-/// Why a camera gave no frame.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum CameraError {
-    /// The device or file cannot be opened (absent, busy, unsupported format).
-    /// Retrying may help for a device that is being plugged in; not for a missing file.
-    #[error("cannot open camera: {reason}: {camera}")]
-    Open {
-        /// What went wrong.
-        reason: String,
-        /// The device or path.
-        camera: String,
-    },
-    /// No frame arrived within the stall timeout: the camera was unplugged, hangs or
-    /// is starved of bandwidth. Retrying `grab` is allowed (the reader keeps trying);
-    /// the localizer should report that it is not tracking.
-    #[error("camera stalled: no frame for {waited_s:.2} s: {camera}")]
-    Stalled {
-        /// How long `grab` waited, seconds.
-        waited_s: f64,
-        /// The device or path.
-        camera: String,
-    },
-    /// A file or image sequence has no more frames. Retrying does not help.
-    #[error("end of stream after {frames} frames: {camera}")]
-    EndOfStream {
-        /// Frames delivered.
-        frames: u64,
-        /// The path.
-        camera: String,
-    },
-    /// OpenCV failed while reading. The reader has stopped; retrying does not help:
-    /// reopen the camera.
-    #[error("camera failed: {reason}: {camera}")]
-    Failed {
-        /// OpenCV's message.
-        reason: String,
-        /// The device or path.
-        camera: String,
-    },
-}
-
-/// What to open.
-#[derive(Clone, Debug, PartialEq)]
-pub enum CaptureSource {
-    /// A camera device by index (`0` is `/dev/video0`).
-    Device(i32),
-    /// A video file (through FFmpeg or GStreamer: frames come as BGR).
-    File(std::path::PathBuf),
-    /// An image sequence with a printf pattern, `dir/frame_%04d.png` (grey PNGs come
-    /// back grey).
-    Images(std::path::PathBuf),
-}
-
-impl std::fmt::Display for CaptureSource {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            CaptureSource::Device(i) => write!(f, "camera device {i}"),
-            CaptureSource::File(p) | CaptureSource::Images(p) => write!(f, "{}", p.display()),
+impl Image {
+    /// An image that keeps an OpenCV `Mat`: 8-bit grey (`CV_8UC1`) or BGR (`CV_8UC3`)
+    /// as it is, BGRA converted to BGR, a non-continuous `Mat` (a region of another)
+    /// copied. Any other type is [`VisionError::UnsupportedImage`].
+    pub fn from_mat(mat: Mat) -> Result<Self, VisionError> {
+        let unsupported = |reason: String| VisionError::UnsupportedImage { reason };
+        if mat.empty() {
+            return Err(unsupported("the image is empty".to_owned()));
         }
+        let mat = match mat.typ() {
+            core::CV_8UC1 | core::CV_8UC3 => mat,
+            core::CV_8UC4 => {
+                let mut bgr = Mat::default();
+                imgproc::cvt_color_def(&mat, &mut bgr, imgproc::COLOR_BGRA2BGR)
+                    .map_err(crate::vision::cv("converting BGRA to BGR"))?;
+                bgr
+            }
+            t => {
+                return Err(unsupported(format!(
+                    "OpenCV type {t} is not 8-bit grey, BGR or BGRA"
+                )));
+            }
+        };
+        let mat = if mat.is_continuous() {
+            mat
+        } else {
+            mat.try_clone()
+                .map_err(crate::vision::cv("copying a region of an image"))?
+        };
+        let (width, height) = (
+            u32::try_from(mat.cols()).unwrap_or(0),
+            u32::try_from(mat.rows()).unwrap_or(0),
+        );
+        let format = if mat.channels() == 1 {
+            PixelFormat::Gray8
+        } else {
+            PixelFormat::Bgr8
+        };
+        Ok(Self {
+            width,
+            height,
+            format,
+            pixels: Pixels::Mat(mat),
+        })
     }
-}
 
-/// How to open a camera.
-#[derive(Clone, Debug, PartialEq)]
-pub struct CaptureConfig {
-    /// What to open.
-    pub source: CaptureSource,
-    /// Frame rate for file stamps (`index / fps_hz`). `None`: the rate the file
-    /// reports, else 30 Hz. Ignored for devices, which are stamped by the host clock.
-    pub fps_hz: Option<f64>,
-    /// How long [`Camera::grab`] waits before reporting [`CameraError::Stalled`].
-    pub stall_timeout_s: f64,
-}
-
-impl CaptureConfig {
-    /// A source with the default stall timeout of 0.5 s.
-    pub fn new(source: CaptureSource) -> Self {
-        CaptureConfig {
-            source,
-            fps_hz: None,
-            stall_timeout_s: 0.5,
+    /// The image as an OpenCV `Mat`: the one it holds (no copy), or a copy of its bytes.
+    pub fn to_mat(&self) -> Result<Cow<'_, Mat>, VisionError> {
+        match &self.pixels {
+            Pixels::Mat(m) => Ok(Cow::Borrowed(m)),
+            Pixels::Bytes(bytes) => {
+                let (rows, cols) = (
+                    i32::try_from(self.height).unwrap_or(i32::MAX),
+                    i32::try_from(self.width).unwrap_or(i32::MAX),
+                );
+                let view = match self.format {
+                    PixelFormat::Gray8 => Mat::new_rows_cols_with_bytes::<u8>(rows, cols, bytes),
+                    PixelFormat::Bgr8 => Mat::new_rows_cols_with_bytes::<Vec3b>(rows, cols, bytes),
+                }
+                .map_err(crate::vision::cv("wrapping image bytes"))?;
+                let owned = view
+                    .try_clone()
+                    .map_err(crate::vision::cv("copying image bytes"))?;
+                Ok(Cow::Owned(owned))
+            }
         }
     }
 }
@@ -134,7 +101,7 @@ enum Slot {
     Empty,
     Frame(Frame),
     End { frames: u64 },
-    Failed(String),
+    Failed(SourceError),
 }
 
 struct Shared {
@@ -160,7 +127,7 @@ pub(crate) enum Read {
 
 /// The blocking side of a camera, run on the reader thread.
 pub(crate) trait Reader: Send + 'static {
-    fn read(&mut self) -> Result<Read, String>;
+    fn read(&mut self) -> Result<Read, opencv::Error>;
 }
 
 struct CvReader {
@@ -169,9 +136,9 @@ struct CvReader {
 }
 
 impl Reader for CvReader {
-    fn read(&mut self) -> Result<Read, String> {
+    fn read(&mut self) -> Result<Read, opencv::Error> {
         let mut m = Mat::default();
-        let ok = self.cap.read(&mut m).map_err(|e| e.message)?;
+        let ok = self.cap.read(&mut m)?;
         if ok && !m.empty() {
             Ok(Read::Frame(m))
         } else if self.live {
@@ -193,56 +160,78 @@ pub struct OpenCvCamera {
 
 impl OpenCvCamera {
     /// Opens a camera; device frames are stamped relative to now.
-    pub fn open(config: &CaptureConfig) -> Result<Self, CameraError> {
+    pub fn open(config: &OpenCvCameraConfig) -> Result<Self, CameraError> {
         Self::open_with_origin(config, Instant::now())
     }
 
     /// Opens a camera; device frames are stamped in seconds since `origin` (pass the
     /// run's clock origin so that stamps agree with the rest of the system).
-    pub fn open_with_origin(config: &CaptureConfig, origin: Instant) -> Result<Self, CameraError> {
+    pub fn open_with_origin(
+        config: &OpenCvCameraConfig,
+        origin: Instant,
+    ) -> Result<Self, CameraError> {
         let name = config.source.to_string();
-        let fail = |reason: String| CameraError::Open {
-            reason,
+        let fail = |reason: &str| CameraError::Open {
+            reason: reason.to_owned(),
             camera: name.clone(),
+            source: None,
+        };
+        let cv_fail = |reason: &str| {
+            let name = name.clone();
+            let reason = reason.to_owned();
+            move |e: opencv::Error| CameraError::Open {
+                reason,
+                camera: name,
+                source: Some(Arc::new(e)),
+            }
         };
         if !(config.stall_timeout_s > 0.0 && config.stall_timeout_s.is_finite()) {
-            return Err(fail(format!(
-                "stall timeout must be positive, got {} s",
-                config.stall_timeout_s
-            )));
+            return Err(CameraError::InvalidConfig {
+                reason: format!(
+                    "stall_timeout_s must be a positive number of seconds, got {}",
+                    config.stall_timeout_s
+                ),
+            });
+        }
+        if let Some(f) = config.fps_hz
+            && !(f > 0.0 && f.is_finite())
+        {
+            return Err(CameraError::InvalidConfig {
+                reason: format!("fps_hz must be a positive rate, got {f}"),
+            });
         }
         let (cap, live) = match &config.source {
-            CaptureSource::Device(i) => (
-                videoio::VideoCapture::new(*i, videoio::CAP_ANY).map_err(|e| fail(e.message))?,
+            CameraSource::Device(i) => (
+                videoio::VideoCapture::new(*i, videoio::CAP_ANY)
+                    .map_err(cv_fail("OpenCV cannot open the device"))?,
                 true,
             ),
-            CaptureSource::File(p) | CaptureSource::Images(p) => {
-                let api = if matches!(config.source, CaptureSource::Images(_)) {
+            CameraSource::File(p) | CameraSource::Images(p) => {
+                let api = if matches!(config.source, CameraSource::Images(_)) {
                     let dir = p.parent().filter(|d| !d.as_os_str().is_empty());
                     if dir.is_some_and(|d| !d.is_dir()) {
-                        return Err(fail("no such directory".into()));
+                        return Err(fail("no such directory"));
                     }
                     videoio::CAP_IMAGES
                 } else {
                     if !p.is_file() {
-                        return Err(fail("no such file".into()));
+                        return Err(fail("no such file"));
                     }
                     videoio::CAP_ANY
                 };
-                let s = p
-                    .to_str()
-                    .ok_or_else(|| fail("the path is not UTF-8".into()))?;
+                let s = p.to_str().ok_or_else(|| fail("the path is not UTF-8"))?;
                 (
-                    videoio::VideoCapture::from_file(s, api).map_err(|e| fail(e.message))?,
+                    videoio::VideoCapture::from_file(s, api)
+                        .map_err(cv_fail("OpenCV cannot open it"))?,
                     false,
                 )
             }
         };
-        if !cap.is_opened().map_err(|e| fail(e.message))? {
+        if !cap.is_opened().map_err(cv_fail("OpenCV cannot open it"))? {
             return Err(fail(if live {
-                "OpenCV cannot open the device".into()
+                "OpenCV cannot open the device"
             } else {
-                "OpenCV cannot open it (no frames, or no backend reads this format)".into()
+                "OpenCV cannot open it: no frames, or no backend reads this format"
             }));
         }
         let stamp = if live {
@@ -250,8 +239,7 @@ impl OpenCvCamera {
         } else {
             let reported = cap.get(videoio::CAP_PROP_FPS).unwrap_or(0.0);
             let fps = match config.fps_hz {
-                Some(f) if f > 0.0 && f.is_finite() => f,
-                Some(f) => return Err(fail(format!("fps must be positive, got {f}"))),
+                Some(f) => f,
                 None if reported > 0.0 && reported.is_finite() => reported,
                 None => {
                     tracing::debug!(camera = %name, "no frame rate in the file; stamping at 30 Hz");
@@ -296,7 +284,15 @@ impl OpenCvCamera {
                     };
                     let mut slot = theirs.lock();
                     match outcome {
-                        Ok(Read::Frame(image)) => {
+                        Ok(Read::Frame(mat)) => {
+                            let image = match Image::from_mat(mat) {
+                                Ok(image) => image,
+                                Err(e) => {
+                                    *slot = Slot::Failed(Arc::new(e));
+                                    theirs.changed.notify_all();
+                                    return;
+                                }
+                            };
                             if !live {
                                 // Files: every frame, in order.
                                 while matches!(*slot, Slot::Frame(_))
@@ -326,8 +322,15 @@ impl OpenCvCamera {
                             theirs.changed.notify_all();
                             return;
                         }
-                        Err(reason) => {
-                            *slot = Slot::Failed(reason);
+                        Err(e) => {
+                            // Files: the frame before the failure is still delivered.
+                            while !live
+                                && matches!(*slot, Slot::Frame(_))
+                                && !theirs.stop.load(Ordering::Relaxed)
+                            {
+                                slot = theirs.changed.wait(slot).unwrap_or_else(|p| p.into_inner());
+                            }
+                            *slot = Slot::Failed(Arc::new(e));
                             theirs.changed.notify_all();
                             return;
                         }
@@ -336,8 +339,9 @@ impl OpenCvCamera {
                 }
             })
             .map_err(|e| CameraError::Open {
-                reason: format!("cannot start the reader thread ({e})"),
+                reason: "cannot start the reader thread".to_owned(),
                 camera: name.clone(),
+                source: Some(Arc::new(e)),
             })?;
         Ok(OpenCvCamera {
             name,
@@ -378,10 +382,10 @@ impl Camera for OpenCvCamera {
                         camera: self.name.clone(),
                     });
                 }
-                Slot::Failed(reason) => {
-                    *slot = Slot::Failed(reason.clone());
+                Slot::Failed(source) => {
+                    *slot = Slot::Failed(Arc::clone(&source));
                     return Err(CameraError::Failed {
-                        reason,
+                        source,
                         camera: self.name.clone(),
                     });
                 }
@@ -416,6 +420,9 @@ impl Drop for OpenCvCamera {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::camera::conformance::camera_conformance;
+    use crate::camera::{CameraConfig, CameraSource};
+    use crate::open::OpenContext;
     use opencv::core::{CV_8UC1, Scalar};
     use opencv::imgcodecs;
 
@@ -429,12 +436,18 @@ mod tests {
         }
     }
 
+    fn images(path: std::path::PathBuf) -> OpenCvCameraConfig {
+        OpenCvCameraConfig {
+            source: CameraSource::Images(path),
+            ..OpenCvCameraConfig::default()
+        }
+    }
+
     #[test]
     fn replays_a_png_sequence_with_stamps_then_ends() {
         let dir = tempfile::tempdir().unwrap();
         write_sequence(dir.path(), 5);
-        let mut config =
-            CaptureConfig::new(CaptureSource::Images(dir.path().join("frame_%04d.png")));
+        let mut config = images(dir.path().join("frame_%04d.png"));
         config.fps_hz = Some(10.0);
         let mut cam = OpenCvCamera::open(&config).unwrap();
         assert!(cam.name().ends_with("frame_%04d.png"));
@@ -442,9 +455,12 @@ mod tests {
             let f = cam.grab().unwrap();
             assert_eq!(f.index, i);
             assert!((f.stamp_s - i as f64 / 10.0).abs() < 1e-12);
-            assert_eq!((f.image.cols(), f.image.rows()), (64, 48));
-            assert_eq!(f.image.channels(), 1);
-            assert_eq!(*f.image.at_2d::<u8>(10, 10).unwrap(), (i * 40) as u8);
+            assert_eq!((f.image.width(), f.image.height()), (64, 48));
+            assert_eq!(f.image.format(), PixelFormat::Gray8);
+            assert_eq!(f.image.bytes()[10 * 64 + 10], (i * 40) as u8);
+            let mat = f.image.to_mat().unwrap();
+            assert!(matches!(mat, Cow::Borrowed(_)), "copied the frame");
+            assert_eq!(*mat.at_2d::<u8>(10, 10).unwrap(), (i * 40) as u8);
         }
         let end = cam.grab().unwrap_err();
         assert!(
@@ -456,26 +472,81 @@ mod tests {
     }
 
     #[test]
-    fn missing_paths_are_named() {
+    fn opencv_camera_conformance_on_a_recorded_sequence() {
         let dir = tempfile::tempdir().unwrap();
-        let images = dir.path().join("absent/frame_%04d.png");
-        let err = OpenCvCamera::open(&CaptureConfig::new(CaptureSource::Images(images)))
+        write_sequence(dir.path(), 6);
+        let config = CameraConfig::Opencv(images(dir.path().join("frame_%04d.png")));
+        let mut cam = config.open(&OpenContext::default()).unwrap();
+        let frames = camera_conformance(cam.as_mut(), 6, |_| {});
+        assert_eq!(frames.len(), 6);
+    }
+
+    /// The suite on a real camera: `cargo test -p waymark-backends --features opencv --
+    /// --ignored real_camera`.
+    #[test]
+    #[ignore = "needs a camera on /dev/video0"]
+    fn real_camera_conformance() {
+        let config = CameraConfig::Opencv(OpenCvCameraConfig::default());
+        let mut cam = config.open(&OpenContext::default()).unwrap();
+        camera_conformance(cam.as_mut(), 30, |_| {});
+    }
+
+    #[test]
+    fn bytes_and_mats_convert_both_ways() {
+        let bytes: Vec<u8> = (0..4 * 3 * 3).map(|v| v as u8).collect();
+        let img = Image::new(4, 3, PixelFormat::Bgr8, bytes.clone()).unwrap();
+        let mat = img.to_mat().unwrap();
+        assert_eq!((mat.cols(), mat.rows(), mat.typ()), (4, 3, core::CV_8UC3));
+        let back = Image::from_mat(mat.into_owned()).unwrap();
+        assert_eq!(back.bytes(), bytes.as_slice());
+        let bgra = Mat::new_rows_cols_with_default(2, 2, core::CV_8UC4, Scalar::all(9.0)).unwrap();
+        let img = Image::from_mat(bgra).unwrap();
+        assert_eq!(img.format(), PixelFormat::Bgr8);
+        assert_eq!(img.bytes(), [9; 12]);
+        let float =
+            Mat::new_rows_cols_with_default(2, 2, core::CV_32FC1, Scalar::all(0.0)).unwrap();
+        let err = Image::from_mat(float).unwrap_err();
+        assert!(matches!(err, VisionError::UnsupportedImage { .. }), "{err}");
+        assert!(matches!(
+            Image::from_mat(Mat::default()),
+            Err(VisionError::UnsupportedImage { .. })
+        ));
+    }
+
+    #[test]
+    fn missing_paths_are_named_and_bad_settings_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = OpenCvCamera::open(&images(dir.path().join("absent/frame_%04d.png")))
             .err()
             .unwrap();
         assert!(matches!(err, CameraError::Open { .. }), "{err}");
         assert!(err.to_string().contains("absent"), "{err}");
 
-        let empty = dir.path().join("frame_%04d.png");
-        let err = OpenCvCamera::open(&CaptureConfig::new(CaptureSource::Images(empty)))
+        let err = OpenCvCamera::open(&images(dir.path().join("frame_%04d.png")))
             .err()
             .unwrap();
         assert!(err.to_string().contains("frame_%04d.png"), "{err}");
 
-        let video = dir.path().join("missing.avi");
-        let err = OpenCvCamera::open(&CaptureConfig::new(CaptureSource::File(video)))
-            .err()
-            .unwrap();
+        let video = OpenCvCameraConfig {
+            source: CameraSource::File(dir.path().join("missing.avi")),
+            ..OpenCvCameraConfig::default()
+        };
+        let err = OpenCvCamera::open(&video).err().unwrap();
         assert!(err.to_string().contains("missing.avi"), "{err}");
+
+        for bad in [
+            OpenCvCameraConfig {
+                fps_hz: Some(0.0),
+                ..images(dir.path().join("frame_%04d.png"))
+            },
+            OpenCvCameraConfig {
+                stall_timeout_s: f64::NAN,
+                ..images(dir.path().join("frame_%04d.png"))
+            },
+        ] {
+            let err = OpenCvCamera::open(&bad).err().unwrap();
+            assert!(matches!(err, CameraError::InvalidConfig { .. }), "{err}");
+        }
     }
 
     /// Delivers `n` frames, then hangs as an unplugged USB camera can.
@@ -484,11 +555,15 @@ mod tests {
         release: Arc<AtomicBool>,
     }
 
+    fn tiny() -> Mat {
+        Mat::new_rows_cols_with_default(2, 2, CV_8UC1, Scalar::all(0.0)).unwrap()
+    }
+
     impl Reader for Hangs {
-        fn read(&mut self) -> Result<Read, String> {
+        fn read(&mut self) -> Result<Read, opencv::Error> {
             if self.left > 0 {
                 self.left -= 1;
-                return Ok(Read::Frame(Mat::default()));
+                return Ok(Read::Frame(tiny()));
             }
             while !self.release.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(5));
@@ -525,5 +600,39 @@ mod tests {
         assert!((0.45..1.0).contains(&waited), "waited {waited} s");
         assert!(err.to_string().contains("test camera"), "{err}");
         release.store(true, Ordering::Relaxed);
+    }
+
+    /// Fails after one frame, as a driver error would.
+    struct Breaks(bool);
+
+    impl Reader for Breaks {
+        fn read(&mut self) -> Result<Read, opencv::Error> {
+            if std::mem::replace(&mut self.0, true) {
+                Err(opencv::Error::new(core::StsError, "the driver went away"))
+            } else {
+                Ok(Read::Frame(tiny()))
+            }
+        }
+    }
+
+    #[test]
+    fn a_failed_read_keeps_the_library_error_as_the_source() {
+        let mut cam = OpenCvCamera::spawn(
+            "broken".into(),
+            Box::new(Breaks(false)),
+            Stamp::Rate(10.0),
+            0.5,
+        )
+        .unwrap();
+        cam.grab().unwrap();
+        for _ in 0..2 {
+            let err = cam.grab().unwrap_err();
+            assert!(matches!(err, CameraError::Failed { .. }), "{err}");
+            let source = std::error::Error::source(&err).expect("no source");
+            assert!(
+                source.to_string().contains("the driver went away"),
+                "{source}"
+            );
+        }
     }
 }
