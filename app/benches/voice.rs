@@ -14,35 +14,39 @@ use std::time::Duration;
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use waymark_backends::sim::building::demo_building;
+use waymark_voice::asr::RecognizerConfig;
 use waymark_voice::asr::grammar::Grammar;
-use waymark_voice::asr::{self, RecognizerConfig};
 use waymark_voice::dialog::{Action, Dialog, DialogConfig, Event};
 use waymark_voice::numbers::speakable;
-use waymark_voice::speech::{self, SpeakerConfig};
+use waymark_voice::speech::{self, SynthesizerConfig, VoiceSettings};
 
 fn bench(c: &mut Criterion) {
     let destinations = demo_building().destinations;
     let grammar = Grammar::for_dialog(&destinations);
-    let Ok(rec) = asr::open(&RecognizerConfig::default(), &grammar) else {
+    let Ok(rec) = RecognizerConfig::default().open(&grammar) else {
         eprintln!("no recognizer");
         return;
     };
-    let Ok(mut synth) = speech::open_synthesizer(&SpeakerConfig::default()) else {
+    let Ok(mut synth) = SynthesizerConfig::default().open() else {
         eprintln!("no synthesizer");
         return;
     };
-    let Ok(mut wearer) = speech::open_synthesizer(&SpeakerConfig {
+    let Ok(mut wearer) = SynthesizerConfig::Espeak(VoiceSettings {
         voice: "en-us+m3".to_string(),
         rate_wpm: 150,
-        ..SpeakerConfig::default()
-    }) else {
+        ..VoiceSettings::default()
+    })
+    .open() else {
         return;
     };
     let Ok(utterance) = wearer
         .synthesize("take me to room one oh four")
         .and_then(|p| {
-            p.to_16k()
-                .map_err(|e| speech::SpeakError::Speak(e.to_string()))
+            p.to_16k().map_err(|e| speech::SpeakError::Speak {
+                backend: "espeak",
+                reason: "cannot resample".to_owned(),
+                source: Some(Box::new(e)),
+            })
         })
     else {
         return;

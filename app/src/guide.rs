@@ -335,7 +335,9 @@ pub fn open_recognizer(cfg: &Config) -> anyhow::Result<Box<dyn Recognizer>> {
     let grammar = waymark_voice::asr::grammar::Grammar::for_dialog(
         &waymark_backends::sim::building::demo_building().destinations,
     );
-    waymark_voice::asr::open(&cfg.voice.recognizer, &grammar)
+    cfg.voice
+        .recognizer
+        .open(&grammar)
         .context("cannot start the speech recognizer")
 }
 
@@ -595,7 +597,11 @@ pub fn run(cfg: &Config, args: &GuideArgs) -> anyhow::Result<()> {
             };
             let pcm = audio::wav::read_16k(input)?;
             let recognizer = open_recognizer(cfg)?;
-            let synth = waymark_voice::speech::open_synthesizer(&cfg.voice.speaker)
+            let synth = cfg
+                .voice
+                .speaker
+                .synthesizer()
+                .and_then(|s| s.open())
                 .context("cannot start speech synthesis")?;
             let started = Instant::now();
             let mut source = PcmSource::new(pcm)?;

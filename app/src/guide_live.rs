@@ -5,8 +5,9 @@
 //! [`Speaker`](waymark_voice::speech::Speaker)) differ. The loop's clock is the audio
 //! stream's, which a real microphone delivers in real time.
 //!
-//! Speech output: `[voice.speaker] backend = "tts"` speaks through speech-dispatcher;
-//! otherwise prompts are synthesised by espeak-ng and played on `[voice.audio] output`.
+//! Speech output: `[voice.speaker]` (`SpeakerConfig::open`): `espeak` (and `auto` in a
+//! build with espeak-ng) plays espeak-ng's samples on `[voice.audio] output`; `tts`
+//! speaks through speech-dispatcher; `text` prints.
 //! The microphone hears the loudspeaker too: on the helmet, prompts go to bone-conduction
 //! headphones, which keeps that echo low; an open loudspeaker would need echo
 //! cancellation, which waymark does not do (the recognizer's grammar and rejection make
@@ -21,10 +22,8 @@ mod live {
     use std::time::{Duration, Instant};
 
     use anyhow::{Context, bail};
-    use waymark_voice::audio::cpal::{
-        Microphone, MicrophoneOptions, Playback, PlaybackOptions, PlaybackSpeaker,
-    };
-    use waymark_voice::speech::{self, Speaker, SpeechBackend};
+    use waymark_voice::audio::cpal::{Microphone, MicrophoneOptions};
+    use waymark_voice::speech::{AudioOutput, Speaker};
 
     use crate::config::Config;
     use crate::guide::{self, GuideArgs, Output, Source};
@@ -69,24 +68,14 @@ mod live {
             },
         )
         .context("cannot open the microphone")?;
-        let speaker: Box<dyn Speaker> = match cfg.voice.speaker.backend {
-            SpeechBackend::Tts | SpeechBackend::Text => {
-                speech::open_speaker(&cfg.voice.speaker).context("cannot start speech output")?
-            }
-            _ => {
-                let synth = speech::open_synthesizer(&cfg.voice.speaker)
-                    .context("cannot start speech synthesis")?;
-                let out = Playback::open_with(
-                    cfg.voice.audio.output.as_deref(),
-                    &PlaybackOptions {
-                        paced,
-                        ..PlaybackOptions::default()
-                    },
-                )
-                .context("cannot open the loudspeaker")?;
-                Box::new(PlaybackSpeaker::new(synth, out))
-            }
-        };
+        let speaker: Box<dyn Speaker> = cfg
+            .voice
+            .speaker
+            .open(&AudioOutput {
+                device: cfg.voice.audio.output.clone(),
+                paced,
+            })
+            .context("cannot start speech output")?;
         let recognizer = guide::open_recognizer(cfg)?;
         println!(
             "Listening on {} — say \"take me to room one oh four\" (Ctrl-C to stop).",

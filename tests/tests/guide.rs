@@ -11,9 +11,9 @@ use waymark::config::Config;
 use waymark::guide::{self, Entry, GuideArgs, Output, PcmSource};
 use waymark_backends::sim::building::demo_building;
 use waymark_voice::asr::grammar::Grammar;
-use waymark_voice::asr::{self, Recognizer, RecognizerConfig};
+use waymark_voice::asr::{Recognizer, RecognizerConfig};
 use waymark_voice::audio::{self, Pcm, RATE_HZ};
-use waymark_voice::speech::{self, SpeakerConfig, Synthesizer};
+use waymark_voice::speech::{Synthesizer, SynthesizerConfig, VoiceSettings};
 
 type R<T = ()> = Result<T, Box<dyn std::error::Error>>;
 
@@ -25,21 +25,22 @@ fn fixture(name: &str) -> PathBuf {
 
 fn recognizer() -> R<Box<dyn Recognizer>> {
     let grammar = Grammar::for_dialog(&demo_building().destinations);
-    Ok(asr::open(&RecognizerConfig::default(), &grammar)?)
+    Ok(RecognizerConfig::default().open(&grammar)?)
 }
 
 fn synthesizer() -> R<Box<dyn Synthesizer>> {
-    Ok(speech::open_synthesizer(&SpeakerConfig::default())?)
+    Ok(SynthesizerConfig::default().open()?)
 }
 
 /// The wearer's voice: sentences (or pauses, as `"@SECONDS"`) synthesised by espeak-ng
 /// at 16 kHz, in the voice of `conversation-104.wav` (en-us, 160 words per minute).
 fn wearer(parts: &[&str]) -> R<Pcm> {
-    let mut synth = speech::open_synthesizer(&SpeakerConfig {
+    let mut synth = SynthesizerConfig::Espeak(VoiceSettings {
         voice: "en-us".to_string(),
         rate_wpm: 160,
-        ..SpeakerConfig::default()
-    })?;
+        ..VoiceSettings::default()
+    })
+    .open()?;
     let mut pcm = Pcm::silence(0.5, RATE_HZ);
     for p in parts {
         if let Some(s) = p.strip_prefix('@') {
@@ -141,7 +142,7 @@ fn a_spoken_conversation_ends_in_arrival_and_every_prompt_is_recognised_back() -
     sentences.sort();
     sentences.dedup();
     let grammar = Grammar::for_sentences(&sentences);
-    let mut rec = asr::open(&RecognizerConfig::default(), &grammar)?;
+    let mut rec = RecognizerConfig::default().open(&grammar)?;
     let mut wrong = Vec::new();
     for (path, spoken) in &run.prompt_files {
         let pcm = audio::wav::read_16k(path)?;

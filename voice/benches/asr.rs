@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use waymark_voice::asr::pocketsphinx::PocketSphinx;
-use waymark_voice::asr::{Grammar, Recognizer, RecognizerConfig};
+use waymark_voice::asr::{Grammar, PocketSphinxConfig, Recognizer};
 use waymark_voice::audio::wav;
 
 /// CPU time of this thread so far (Linux `/proc/thread-self/schedstat`).
@@ -26,7 +26,7 @@ fn thread_cpu() -> Option<Duration> {
 
 fn recognizer() -> Option<PocketSphinx> {
     let grammar = Grammar::for_dialog(&asr_common::demo_destinations());
-    PocketSphinx::new(&RecognizerConfig::default(), &grammar).ok()
+    PocketSphinx::new(&PocketSphinxConfig::default(), &grammar).ok()
 }
 
 fn real_time_factor() {

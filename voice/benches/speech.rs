@@ -6,13 +6,13 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use waymark_voice::speech::espeak::EspeakSynthesizer;
-use waymark_voice::speech::{SpeakerConfig, Synthesizer};
+use waymark_voice::speech::{Synthesizer, VoiceSettings};
 
 const SHORT: &str = "Stop.";
 const LONG: &str = "Room 104. Shall I take you there? Say yes or no.";
 
 fn bench(c: &mut Criterion) {
-    let Ok(mut s) = EspeakSynthesizer::new(&SpeakerConfig::default()) else {
+    let Ok(mut s) = EspeakSynthesizer::new(&VoiceSettings::default()) else {
         eprintln!("libespeak-ng could not start; nothing to measure");
         return;
     };

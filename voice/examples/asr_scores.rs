@@ -8,12 +8,12 @@ mod asr_common;
 
 use waymark_voice::asr::grammar::Grammar;
 use waymark_voice::asr::pocketsphinx::PocketSphinx;
-use waymark_voice::asr::{Recognizer, RecognizerConfig};
+use waymark_voice::asr::{PocketSphinxConfig, Recognizer};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/wav");
     let grammar = Grammar::for_dialog(&asr_common::demo_destinations());
-    let mut rec = PocketSphinx::new(&RecognizerConfig::default(), &grammar)?;
+    let mut rec = PocketSphinx::new(&PocketSphinxConfig::default(), &grammar)?;
     let manifest = std::fs::read_to_string(dir.join("manifest.tsv"))?;
     for line in manifest.lines().skip(1) {
         let cols: Vec<&str> = line.split('\t').collect();

@@ -15,6 +15,14 @@
 //! | [`vad`] | voice-activity detection and endpointing of the live stream |
 //! | [`asr`] | speech in: [`asr::Recognizer`] (pocketsphinx, vosk, text) |
 //! | [`speech`] | speech out: [`speech::Synthesizer`], [`speech::Speaker`] (espeak, tts, text) |
+//!
+//! The speech backends have the same shape as the device backends of `waymark-backends`:
+//! a config tagged by `backend` whose `open` returns the backend boxed behind its trait
+//! ([`asr::RecognizerConfig`], [`speech::SynthesizerConfig`], [`speech::SpeakerConfig`]);
+//! a backend whose feature is off opens to [`NotInBuild`], naming the feature; errors keep
+//! the library's error as their source; and each kind's conformance suite
+//! (`asr::conformance`, `speech::conformance`, public with the `testing` feature) is run
+//! by every backend here.
 #![deny(missing_docs)]
 
 pub mod intent;
@@ -29,8 +37,11 @@ pub mod prompt;
 
 pub mod asr;
 pub mod audio;
+mod not_in_build;
 pub mod speech;
 pub mod vad;
+
+pub use not_in_build::NotInBuild;
 
 pub use dialog::{Action, Dialog, DialogConfig, Event, PlannedRoute, State, TurretRequest};
 pub use phrasing::{Phraser, Units, Verbosity};

@@ -9,14 +9,15 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use asr_common::{demo_destinations, manifest};
+use waymark_voice::asr::conformance::{Utterance, recognizer_conformance};
 use waymark_voice::asr::pocketsphinx::PocketSphinx;
-use waymark_voice::asr::{AsrError, Grammar, Recognizer, RecognizerConfig};
+use waymark_voice::asr::{AsrError, Grammar, PocketSphinxConfig, Recognizer, RecognizerConfig};
 use waymark_voice::audio::wav;
 use waymark_voice::intent::{self, Intent};
 
 fn recognizer() -> PocketSphinx {
     let grammar = Grammar::for_dialog(&demo_destinations());
-    PocketSphinx::new(&RecognizerConfig::default(), &grammar).unwrap()
+    PocketSphinx::new(&PocketSphinxConfig::default(), &grammar).unwrap()
 }
 
 #[derive(Default)]
@@ -205,15 +206,15 @@ fn silence_is_rejected() {
 fn missing_model_files_are_named() {
     let g = Grammar::for_sentences(&["yes".to_owned()]);
     let cases = [
-        RecognizerConfig {
+        PocketSphinxConfig {
             hmm_dir: "/nonexistent/hmm".into(),
             ..Default::default()
         },
-        RecognizerConfig {
+        PocketSphinxConfig {
             dict_path: "/nonexistent/x.dict".into(),
             ..Default::default()
         },
-        RecognizerConfig {
+        PocketSphinxConfig {
             phone_lm_path: "/nonexistent/p.lm.bin".into(),
             reject_below_per_frame: Some(-20.0),
             ..Default::default()
@@ -231,7 +232,7 @@ fn missing_model_files_are_named() {
     }
     // A directory without the model files in it.
     let empty = tempfile::tempdir().unwrap();
-    let cfg = RecognizerConfig {
+    let cfg = PocketSphinxConfig {
         hmm_dir: empty.path().into(),
         ..Default::default()
     };
@@ -241,7 +242,7 @@ fn missing_model_files_are_named() {
 #[test]
 fn words_missing_from_the_dictionary_are_named() {
     let g = Grammar::for_sentences(&["take me to the zzyzxqv lounge".to_owned()]);
-    match PocketSphinx::new(&RecognizerConfig::default(), &g) {
+    match PocketSphinx::new(&PocketSphinxConfig::default(), &g) {
         Err(AsrError::Grammar(m)) => assert!(m.contains("zzyzxqv"), "{m}"),
         other => panic!("{:?}", other.err()),
     }
@@ -253,14 +254,40 @@ fn the_dialog_grammar_loads_through_open() {
     for s in grammar.sentences() {
         assert_eq!(Some(intent::parse(&s.text)), s.intent, "{}", s.text);
     }
-    let cfg = RecognizerConfig {
-        backend: waymark_voice::asr::Backend::Pocketsphinx,
-        ..Default::default()
-    };
-    let mut r = waymark_voice::asr::open(&cfg, &grammar).unwrap();
+    let cfg = RecognizerConfig::Pocketsphinx(PocketSphinxConfig::default());
+    let mut r = cfg.open(&grammar).unwrap();
     assert_eq!(r.name(), "pocketsphinx");
     let pcm = wav::read_16k(&asr_common::fixtures_dir().join("en-us-190-yes-clean.wav")).unwrap();
     assert_eq!(r.recognize(&pcm.samples).unwrap().text, "yes");
     fn is_send<T: Send>() {}
     is_send::<PocketSphinx>();
+}
+
+/// The recognizer suite on PocketSphinx through the config, on fixtures of each kind:
+/// answers, a request, a question, out-of-grammar speech and silence.
+#[test]
+fn pocketsphinx_conformance() {
+    let grammar = Grammar::for_dialog(&demo_destinations());
+    let mut r = RecognizerConfig::default().open(&grammar).unwrap();
+    assert_eq!(r.name(), "pocketsphinx");
+    let dir = asr_common::fixtures_dir();
+    let pcm = |name: &str| wav::read_16k(&dir.join(name)).unwrap().samples;
+    // Clear cases: PocketSphinx adapts to the speaker from utterance to utterance, so
+    // one near its threshold may be accepted in one order and rejected in another.
+    let yes = pcm("en-us-190-yes-clean.wav");
+    let where_am_i = pcm("en-us-130-where-am-i-clean.wav");
+    let restroom = pcm("en-us-190-go-to-the-restroom-clean.wav");
+    let turn = pcm("en-us-130-turn-left-slowly-clean.wav");
+    let silence = vec![0i16; 16_000];
+    let u = |pcm, expected| Utterance { pcm, expected };
+    recognizer_conformance(
+        r.as_mut(),
+        &[
+            u(&yes, Some("yes")),
+            u(&where_am_i, Some("where am i")),
+            u(&restroom, Some("go to the restroom")),
+            u(&turn, None),
+            u(&silence, None),
+        ],
+    );
 }

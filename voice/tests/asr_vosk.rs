@@ -3,7 +3,7 @@
 #![cfg(feature = "vosk")]
 
 use waymark_voice::asr::vosk::Vosk;
-use waymark_voice::asr::{AsrError, Backend, Grammar, RecognizerConfig, open};
+use waymark_voice::asr::{AsrError, AutoRecognizerConfig, Grammar, RecognizerConfig, VoskConfig};
 
 fn grammar() -> Grammar {
     Grammar::for_sentences(&["yes".to_owned(), "no".to_owned()])
@@ -28,17 +28,51 @@ fn an_empty_model_directory_is_a_model_error() {
 
 #[test]
 fn open_needs_a_configured_model() {
-    let cfg = RecognizerConfig {
-        backend: Backend::Vosk,
-        ..Default::default()
-    };
-    assert!(matches!(open(&cfg, &grammar()), Err(AsrError::Model(_))));
-    // "auto" without a Vosk model falls back to PocketSphinx when it is built.
-    let cfg = RecognizerConfig::default();
-    let auto = open(&cfg, &grammar());
+    let cfg = RecognizerConfig::Vosk(VoskConfig {
+        model_dir: "/nonexistent/vosk-model".into(),
+        min_confidence: 0.0,
+    });
+    assert!(matches!(cfg.open(&grammar()), Err(AsrError::Model(_))));
+    // "auto" without Vosk settings falls back to PocketSphinx when it is built.
+    let cfg = RecognizerConfig::Auto(AutoRecognizerConfig::default());
+    let auto = cfg.open(&grammar());
     if cfg!(feature = "pocketsphinx") {
         assert_eq!(auto.unwrap().name(), "pocketsphinx");
     } else {
-        assert!(matches!(auto, Err(AsrError::NotBuilt { .. })));
+        assert!(matches!(auto, Err(AsrError::NotInBuild(_))));
     }
+}
+
+/// The recognizer suite on Vosk: `WAYMARK_VOSK_MODEL=DIR cargo test -p waymark-voice
+/// --features vosk -- --ignored vosk_conformance` with an English model (there is none
+/// on this machine).
+#[test]
+#[ignore = "needs an English Vosk model in WAYMARK_VOSK_MODEL"]
+fn vosk_conformance() {
+    use waymark_voice::asr::conformance::{Utterance, recognizer_conformance};
+    use waymark_voice::audio::wav;
+    let dir = std::env::var("WAYMARK_VOSK_MODEL").unwrap_or_else(|_| "vosk-model".into());
+    let cfg = RecognizerConfig::Vosk(VoskConfig {
+        model_dir: dir.into(),
+        min_confidence: 0.0,
+    });
+    let mut r = cfg.open(&grammar()).unwrap();
+    let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/wav");
+    let yes = wav::read_16k(&fixtures.join("en-us-190-yes-clean.wav"))
+        .unwrap()
+        .samples;
+    let silence = vec![0i16; 16_000];
+    recognizer_conformance(
+        r.as_mut(),
+        &[
+            Utterance {
+                pcm: &yes,
+                expected: Some("yes"),
+            },
+            Utterance {
+                pcm: &silence,
+                expected: None,
+            },
+        ],
+    );
 }

@@ -21,6 +21,7 @@
 //! | `an_unknown_device_is_named_with_the_devices_there_are` | the error names the device and lists others |
 //! | `paced_file_devices_behave_like_a_sound_card` | paced: real-time pace, nothing dropped |
 //! | `speaker_stop_cuts_playback` | `PlaybackSpeaker::stop` ends the prompt early |
+//! | `playback_speaker_conformance` | the speaker suite on `alsa:null` (and espeak-ng through the config, when built) |
 #![cfg(feature = "cpal")]
 
 use std::io::Read;
@@ -507,4 +508,62 @@ fn speaker_stop_cuts_playback() {
         &fixture[..played.len()],
         "what was played is the prompt's start"
     );
+}
+
+/// A synthesizer that says each word as 0.15 s of tone (no espeak needed).
+struct WordTone;
+
+impl Synthesizer for WordTone {
+    fn name(&self) -> &str {
+        "word tone"
+    }
+
+    fn synthesize(&mut self, text: &str) -> Result<Pcm, SpeakError> {
+        let words = text.split_whitespace().count();
+        Ok(Pcm::new(sampled(RATE_HZ, 0.15 * words as f64), RATE_HZ))
+    }
+}
+
+/// The speaker suite on a synthesizer played through cpal (`PlaybackSpeaker`) on the
+/// paced `alsa:null` device; with espeak-ng built, also through `[voice.speaker]
+/// backend = "espeak"`.
+#[test]
+fn playback_speaker_conformance() {
+    use waymark_voice::speech::conformance::speaker_conformance;
+    if child_dir().is_some() {
+        let options = PlaybackOptions {
+            device_rate_hz: None,
+            paced: true,
+        };
+        let out = Playback::open_with(Some("alsa:null"), &options).expect("open");
+        let mut speaker = PlaybackSpeaker::new(Box::new(WordTone), out);
+        speaker_conformance(
+            &mut speaker,
+            &mut |d| std::thread::sleep(d),
+            Duration::from_millis(100),
+            Duration::from_secs(30),
+        );
+        #[cfg(feature = "espeak")]
+        {
+            use waymark_voice::speech::{AudioOutput, SpeakerConfig, VoiceSettings};
+            let cfg = SpeakerConfig::Espeak(VoiceSettings::default());
+            let mut s = cfg
+                .open(&AudioOutput {
+                    device: Some("alsa:null".to_owned()),
+                    paced: true,
+                })
+                .expect("espeak on alsa:null");
+            speaker_conformance(
+                s.as_mut(),
+                &mut |d| std::thread::sleep(d),
+                Duration::from_millis(100),
+                Duration::from_secs(30),
+            );
+        }
+        println!("RESULT conformant");
+        return;
+    }
+    let home = tempfile::tempdir().expect("tempdir");
+    let out = run_child("playback_speaker_conformance", home.path());
+    assert!(out.contains("RESULT conformant"), "{out}");
 }

@@ -3,9 +3,11 @@
 #![cfg(feature = "espeak")]
 
 use waymark_voice::audio::wav;
+use waymark_voice::speech::conformance::synthesizer_conformance;
 use waymark_voice::speech::espeak::EspeakSynthesizer;
 use waymark_voice::speech::{
-    SpeakError, SpeakerConfig, SpeechBackend, Synthesizer, open_speaker, open_synthesizer,
+    AudioOutput, SpeakError, SpeakerConfig, Synthesizer, SynthesizerConfig, TextSpeakerConfig,
+    VoiceSettings,
 };
 
 const PROMPTS: [&str; 3] = [
@@ -22,10 +24,10 @@ fn close(a: usize, b: usize) -> bool {
 
 #[allow(clippy::unwrap_used)] // a test helper
 fn synth(voice: &str, rate_wpm: u32) -> EspeakSynthesizer {
-    EspeakSynthesizer::new(&SpeakerConfig {
+    EspeakSynthesizer::new(&VoiceSettings {
         voice: voice.to_owned(),
         rate_wpm,
-        ..SpeakerConfig::default()
+        ..VoiceSettings::default()
     })
     .unwrap()
 }
@@ -86,9 +88,9 @@ fn crossings_per_s(pcm: &waymark_voice::audio::Pcm) -> f64 {
 fn pitch_is_applied_per_synthesizer() {
     let text = PROMPTS[2];
     let with_pitch = |pitch| {
-        EspeakSynthesizer::new(&SpeakerConfig {
+        EspeakSynthesizer::new(&VoiceSettings {
             pitch: Some(pitch),
-            ..SpeakerConfig::default()
+            ..VoiceSettings::default()
         })
         .unwrap()
     };
@@ -103,12 +105,14 @@ fn pitch_is_applied_per_synthesizer() {
 
 #[test]
 fn unknown_voice_is_an_init_error_naming_it() {
-    let cfg = SpeakerConfig {
+    let cfg = VoiceSettings {
         voice: "xx-nonexistent".to_owned(),
-        ..SpeakerConfig::default()
+        ..VoiceSettings::default()
     };
     match EspeakSynthesizer::new(&cfg) {
-        Err(SpeakError::Init(msg)) => assert!(msg.contains("xx-nonexistent"), "{msg}"),
+        Err(e @ SpeakError::Init { .. }) => {
+            assert!(e.to_string().contains("xx-nonexistent"), "{e}")
+        }
         other => panic!("expected Init error, got {other:?}"),
     }
     let mut s = synth("en-us", 160);
@@ -169,19 +173,24 @@ fn wav_round_trip() {
 }
 
 #[test]
-fn open_functions_pick_backends() {
-    let mut s = open_synthesizer(&SpeakerConfig::default()).unwrap();
+fn configs_open_their_backends() {
+    let mut s = SpeakerConfig::default()
+        .synthesizer()
+        .unwrap()
+        .open()
+        .unwrap();
     assert_eq!(s.name(), "espeak");
     assert!(!s.synthesize("Stop.").unwrap().samples.is_empty());
-    let text = SpeakerConfig {
-        backend: SpeechBackend::Text,
-        ..SpeakerConfig::default()
-    };
-    assert!(matches!(open_synthesizer(&text), Err(SpeakError::Init(_))));
-    assert_eq!(open_speaker(&text).unwrap().name(), "text");
-    let espeak = SpeakerConfig {
-        backend: SpeechBackend::Espeak,
-        ..SpeakerConfig::default()
-    };
-    assert!(open_speaker(&espeak).is_err());
+    let text = SpeakerConfig::Text(TextSpeakerConfig::default());
+    assert!(matches!(
+        text.synthesizer(),
+        Err(SpeakError::InvalidConfig { .. })
+    ));
+    assert_eq!(text.open(&AudioOutput::default()).unwrap().name(), "text");
+}
+
+#[test]
+fn espeak_synthesizer_conformance() {
+    let mut s = SynthesizerConfig::default().open().unwrap();
+    synthesizer_conformance(s.as_mut());
 }

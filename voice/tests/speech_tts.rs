@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use waymark_voice::audio::wav;
 use waymark_voice::speech::tts::TtsSpeaker;
-use waymark_voice::speech::{SpeakError, Speaker, SpeakerConfig, SpeechBackend, open_speaker};
+use waymark_voice::speech::{AudioOutput, SpeakError, Speaker, SpeakerConfig, VoiceSettings};
 
 const CHILD_ENV: &str = "WAYMARK_TTS_CHILD";
 const PROMPTS: [&str; 3] = [
@@ -227,15 +227,13 @@ fn child() {
     let Ok(mode) = std::env::var(CHILD_ENV) else {
         return;
     };
-    let tts = SpeakerConfig {
-        backend: SpeechBackend::Tts,
-        ..SpeakerConfig::default()
-    };
+    let tts = SpeakerConfig::Tts(VoiceSettings::default());
+    let out = AudioOutput::default();
     match mode.as_str() {
         "init" => {
             let start = Instant::now();
-            match open_speaker(&tts) {
-                Err(SpeakError::Init(msg)) => println!("RESULT INIT_ERR {msg}"),
+            match tts.open(&out) {
+                Err(e @ SpeakError::Init { .. }) => println!("RESULT INIT_ERR {e}"),
                 Err(e) => println!("RESULT OTHER_ERR {e}"),
                 Ok(_) => println!("RESULT OPENED"),
             }
@@ -243,21 +241,24 @@ fn child() {
         }
         "speak" => {
             let start = Instant::now();
-            if let Err(e) = TtsSpeaker::new(&SpeakerConfig::default()) {
+            if let Err(e) = TtsSpeaker::new(&VoiceSettings::default()) {
                 println!("RESULT DEFAULT_ERR {e}");
             }
             println!("RESULT FIRST_CONNECT_MS {}", start.elapsed().as_millis());
-            let auto = open_speaker(&SpeakerConfig::default()).unwrap();
-            println!("RESULT AUTO {}", auto.name());
-            drop(auto);
-            let bad = SpeakerConfig {
+            // With espeak and cpal built, `auto` plays espeak-ng on the audio output
+            // instead; the daemon is what is tested here.
+            if !cfg!(all(feature = "espeak", feature = "cpal")) {
+                let auto = SpeakerConfig::default().open(&out).unwrap();
+                println!("RESULT AUTO {}", auto.name());
+            }
+            let bad = VoiceSettings {
                 voice: "xx-nonexistent".to_owned(),
-                ..tts.clone()
+                ..VoiceSettings::default()
             };
             if let Err(e) = TtsSpeaker::new(&bad) {
                 println!("RESULT VOICE_ERR {e}");
             }
-            let mut s = TtsSpeaker::new(&tts).unwrap();
+            let mut s = TtsSpeaker::new(&VoiceSettings::default()).unwrap();
             for p in PROMPTS {
                 s.speak(p).unwrap();
                 let done = wait_silent(&mut s);
@@ -274,7 +275,7 @@ fn child() {
             println!("RESULT FINISHED_ALL {}", s.utterances_finished());
         }
         "mute" => {
-            let mut s = TtsSpeaker::new(&tts).unwrap();
+            let mut s = TtsSpeaker::new(&VoiceSettings::default()).unwrap();
             s.speak("Stop.").unwrap();
             let start = Instant::now();
             let silent = wait_silent(&mut s);
@@ -283,9 +284,19 @@ fn child() {
                 start.elapsed().as_millis()
             );
             match s.speak("Turn slowly left.") {
-                Err(SpeakError::Init(msg)) => println!("RESULT THEN_INIT_ERR {msg}"),
+                Err(e @ SpeakError::Init { .. }) => println!("RESULT THEN_INIT_ERR {e}"),
                 other => println!("RESULT THEN {other:?}"),
             }
+        }
+        "conformance" => {
+            let mut s = tts.open(&out).unwrap();
+            waymark_voice::speech::conformance::speaker_conformance(
+                s.as_mut(),
+                &mut |d| std::thread::sleep(d),
+                Duration::from_millis(50),
+                Duration::from_secs(30),
+            );
+            println!("RESULT CONFORMANT {}", s.name());
         }
         other => panic!("unknown child mode {other}"),
     }
@@ -297,7 +308,9 @@ fn speaks_through_a_private_headless_daemon() {
     let out = run_child("speak", Some(&daemon.address()));
     println!("{out}");
     assert!(results(&out, "DEFAULT_ERR").is_empty(), "{out}");
-    assert_eq!(results(&out, "AUTO"), ["tts"], "{out}");
+    if !cfg!(all(feature = "espeak", feature = "cpal")) {
+        assert_eq!(results(&out, "AUTO"), ["tts"], "{out}");
+    }
     let voice_err = results(&out, "VOICE_ERR");
     assert!(
         voice_err.len() == 1 && voice_err[0].contains("xx-nonexistent"),
@@ -317,6 +330,16 @@ fn speaks_through_a_private_headless_daemon() {
     assert_eq!(results(&out, "AFTER_STOP_SAID"), ["true"], "{out}");
     let all: u64 = results(&out, "FINISHED_ALL")[0].parse().unwrap();
     assert!(all > finished, "{out}");
+
+    // The speaker suite on the same daemon (one daemon at a time: two starting at once
+    // on a loaded machine can miss the first connection's deadline).
+    let conformance = run_child("conformance", Some(&daemon.address()));
+    assert_eq!(
+        results(&conformance, "CONFORMANT"),
+        ["tts"],
+        "{conformance}\n{}",
+        daemon.log()
+    );
 
     let audio = wav::read_raw_s16le(&daemon.capture(), 22_050).unwrap();
     println!(

@@ -13,18 +13,32 @@
 //! | `vosk` | `Vosk`: libvosk with a phrase-list grammar | `vosk` |
 //! | [`text`] | [`text::TextRecognizer`]: typed lines, for development | always |
 //!
-//! [`open`] picks the backend named by a [`RecognizerConfig`] (a TOML section):
+//! [`RecognizerConfig::open`] makes the backend named by a [`RecognizerConfig`] (a TOML
+//! section, tagged by `backend`; each backend has its own settings):
 //!
 //! ```toml
-//! backend = "auto"          # "auto" | "pocketsphinx" | "vosk" | "text"
+//! [voice.recognizer]
+//! backend = "pocketsphinx"  # "auto" | "pocketsphinx" | "vosk" | "text"
 //! min_confidence = 0.0      # below: rejected (0: the backend's own rejection only)
-//! # vosk_model_dir = "/opt/vosk-model-en"
+//! # reject_below_per_frame = -16.5
+//!
+//! # backend = "vosk"
+//! # model_dir = "/opt/vosk-model-en"
+//!
+//! # backend = "auto"        # Vosk when built and [voice.recognizer.vosk] is given,
+//! # [voice.recognizer.vosk] # else PocketSphinx when built
+//! # model_dir = "/opt/vosk-model-en"
+//! # [voice.recognizer.pocketsphinx]
+//! # reject_below_per_frame = -16.5
 //! ```
+//!
+//! `conformance` (feature `testing`) is the suite every recognizer passes.
 
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+pub mod conformance;
 pub mod grammar;
 #[cfg(feature = "pocketsphinx")]
 pub mod pocketsphinx;
@@ -33,6 +47,8 @@ pub mod text;
 pub mod vosk;
 
 pub use grammar::{Grammar, Sentence};
+
+use crate::NotInBuild;
 
 /// What a recognizer heard in one utterance, for [`crate::dialog::Event::Heard`].
 #[derive(Clone, Debug, PartialEq)]
@@ -53,27 +69,51 @@ impl Heard {
 
 /// What can go wrong with a recognizer.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum AsrError {
-    /// The model is missing or unusable; said at start-up.
+    /// The backend is not in this build. Retrying does not help: rebuild with the
+    /// feature it names, or choose another backend.
+    #[error(transparent)]
+    NotInBuild(#[from] NotInBuild),
+    /// The model is missing or unusable (the message names the file); said at
+    /// start-up. Retrying does not help: fix the path or install the model.
     #[error("speech model: {0}")]
     Model(String),
-    /// The grammar could not be built or loaded.
+    /// The grammar could not be built or loaded (the message names the words). Retrying
+    /// does not help: fix the destinations' names or the pronunciation dictionary.
     #[error("grammar: {0}")]
     Grammar(String),
-    /// Decoding failed.
+    /// Decoding failed, or the typed input ended. The recognizer stays usable: the next
+    /// utterance starts afresh.
     #[error("recognizer: {0}")]
     Decode(String),
-    /// The backend was not compiled in.
-    #[error("the {backend} recognizer is not built in; rebuild with `--features {feature}`")]
-    NotBuilt {
-        /// The backend asked for.
+    /// The typed input of the `text` recognizer could not be read. Retrying may help.
+    #[error("cannot read the typed input")]
+    Input {
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The recognizer library refused a call (Vosk: an audio buffer too long). The
+    /// utterance is lost; the next one starts afresh.
+    #[error("the {backend} recognizer failed while {what}")]
+    Backend {
+        /// The backend's name.
         backend: &'static str,
-        /// The cargo feature that provides it.
-        feature: &'static str,
+        /// What was being done.
+        what: &'static str,
+        /// The library's error.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
 /// A speech recognizer for one utterance at a time, 16 kHz mono signed 16-bit.
+///
+/// The contract (`conformance::recognizer_conformance`): confidence in `[0, 1]`, 0 for
+/// a rejection; a [`begin`](Recognizer::begin) during an utterance abandons it; an
+/// utterance fed in pieces is heard as when fed whole; a failed utterance leaves the
+/// recognizer ready for the next one.
 pub trait Recognizer: Send {
     /// The backend's name, for logs.
     fn name(&self) -> &str;
@@ -91,44 +131,29 @@ pub trait Recognizer: Send {
     }
 }
 
-/// Which recognizer [`open`] makes.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Backend {
-    /// Vosk when it is built and `vosk_model_dir` is set, else PocketSphinx when it is
-    /// built, else [`AsrError::NotBuilt`].
-    #[default]
-    Auto,
-    /// PocketSphinx (feature `pocketsphinx`).
-    Pocketsphinx,
-    /// Vosk (feature `vosk`).
-    Vosk,
-    /// Typed lines on standard input ([`text::TextRecognizer`]).
-    Text,
-}
-
 /// Debian's `pocketsphinx-en-us` model directory.
 pub const DEBIAN_MODEL_DIR: &str = "/usr/share/pocketsphinx/model/en-us";
 
-/// How to make a recognizer: the `[asr]` section of the config. Every field has a
-/// default (Debian's model paths), so an empty section works.
+/// The default of [`PocketSphinxConfig::reject_below_per_frame`].
+pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -16.5;
+
+/// Settings of PocketSphinx: `backend = "pocketsphinx"`. Every field has a default
+/// (Debian's model paths), so `backend` alone works.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct RecognizerConfig {
-    /// The backend.
-    pub backend: Backend,
-    /// PocketSphinx acoustic model directory (`-hmm`).
+#[serde(default, deny_unknown_fields)]
+pub struct PocketSphinxConfig {
+    /// Acoustic model directory (`-hmm`).
     pub hmm_dir: PathBuf,
-    /// PocketSphinx pronunciation dictionary (`-dict`).
+    /// Pronunciation dictionary (`-dict`).
     pub dict_path: PathBuf,
-    /// PocketSphinx phone language model of the rejection pass (`-allphone`).
+    /// Phone language model of the rejection pass (`-allphone`).
     pub phone_lm_path: PathBuf,
-    /// PocketSphinx rejection: the acoustic log-likelihood ratio of the grammar path
-    /// against a free phone loop, per 10 ms frame (score units; 0 means the grammar
-    /// explains the audio as well as free phones). This threshold is for the sentences
-    /// that act at once: answers (yes, no, "the first one") and cancel/stop; below it
-    /// they are rejected. `None`: no phone-loop pass (a grammar result is always
-    /// accepted). Tuned on `tests/fixtures/wav`.
+    /// Rejection: the acoustic log-likelihood ratio of the grammar path against a free
+    /// phone loop, per 10 ms frame (score units; 0 means the grammar explains the audio
+    /// as well as free phones). This threshold is for the sentences that act at once:
+    /// answers (yes, no, "the first one") and cancel/stop; below it they are rejected.
+    /// `None`: no phone-loop pass (a grammar result is always accepted). Tuned on
+    /// `tests/fixtures/wav`.
     pub reject_below_per_frame: Option<f64>,
     /// The threshold for questions the wearer asks (where am I, repeat, help, how far,
     /// what is next): a false accept only makes waymark say something.
@@ -136,90 +161,172 @@ pub struct RecognizerConfig {
     /// The threshold for requests to go somewhere: a false accept only makes waymark ask
     /// "Shall I take you there?", which needs a "yes" at the strict threshold.
     pub reject_requests_below_per_frame: f64,
-    /// Vosk model directory; `None`: Vosk is not used by `auto`.
-    pub vosk_model_dir: Option<PathBuf>,
-    /// Any backend: results with a lower confidence are reported as rejected
-    /// (confidence 0). Default 0: only the backend's own rejection (for PocketSphinx,
-    /// `reject_below_per_frame`, which maps onto confidence 0 … 1 above it).
+    /// Results with a lower confidence are reported as rejected (confidence 0).
+    /// Default 0: only the rejection above, which maps onto confidence 0 … 1 above it.
     pub min_confidence: f32,
 }
 
-impl Default for RecognizerConfig {
+impl Default for PocketSphinxConfig {
     fn default() -> Self {
         Self {
-            backend: Backend::Auto,
             hmm_dir: PathBuf::from(DEBIAN_MODEL_DIR).join("en-us"),
             dict_path: PathBuf::from(DEBIAN_MODEL_DIR).join("cmudict-en-us.dict"),
             phone_lm_path: PathBuf::from(DEBIAN_MODEL_DIR).join("en-us-phone.lm.bin"),
             reject_below_per_frame: Some(DEFAULT_REJECT_BELOW_PER_FRAME),
             reject_questions_below_per_frame: -22.0,
             reject_requests_below_per_frame: -23.5,
-            vosk_model_dir: None,
             min_confidence: 0.0,
         }
     }
 }
 
-/// The default of [`RecognizerConfig::reject_below_per_frame`].
-pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -16.5;
+/// Settings of Vosk: `backend = "vosk"`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VoskConfig {
+    /// The model directory (one with a lookahead graph, which accepts a grammar).
+    pub model_dir: PathBuf,
+    /// Results with a lower confidence (the lowest word confidence) are reported as
+    /// rejected (default 0).
+    #[serde(default)]
+    pub min_confidence: f32,
+}
 
-/// Makes the recognizer `cfg` names, restricted to `grammar`. Model problems are found
-/// here, at start-up ([`AsrError::Model`], [`AsrError::Grammar`]); a backend that is not
-/// compiled in is [`AsrError::NotBuilt`].
-pub fn open(cfg: &RecognizerConfig, grammar: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
-    let backend = match cfg.backend {
-        Backend::Auto if cfg!(feature = "vosk") && cfg.vosk_model_dir.is_some() => Backend::Vosk,
-        Backend::Auto if cfg!(feature = "pocketsphinx") => Backend::Pocketsphinx,
-        Backend::Auto => {
-            return Err(AsrError::NotBuilt {
-                backend: "auto (pocketsphinx or vosk)",
-                feature: "pocketsphinx",
-            });
+/// Settings of the text recognizer (`backend = "text"`): none; it reads typed lines on
+/// standard input, each heard with confidence 1.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TextRecognizerConfig {}
+
+/// Settings of `backend = "auto"`: the candidates' own settings, each under its name.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AutoRecognizerConfig {
+    /// Vosk, when a model is configured (`[voice.recognizer.vosk] model_dir = …`).
+    pub vosk: Option<VoskConfig>,
+    /// PocketSphinx (`[voice.recognizer.pocketsphinx]`).
+    pub pocketsphinx: PocketSphinxConfig,
+}
+
+/// Picks and configures a recognizer: `[voice.recognizer] backend = "…"`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RecognizerConfig {
+    /// The best one built: Vosk when this build has it (feature `vosk`) and its settings
+    /// are given, else PocketSphinx when this build has it (feature `pocketsphinx`), else
+    /// [`AsrError::NotInBuild`] naming `pocketsphinx`. The default.
+    Auto(AutoRecognizerConfig),
+    /// PocketSphinx (feature `pocketsphinx`).
+    Pocketsphinx(PocketSphinxConfig),
+    /// Vosk (feature `vosk`).
+    Vosk(VoskConfig),
+    /// Typed lines on standard input ([`text::TextRecognizer`]; always built).
+    Text(TextRecognizerConfig),
+}
+
+impl Default for RecognizerConfig {
+    fn default() -> Self {
+        Self::Auto(AutoRecognizerConfig::default())
+    }
+}
+
+impl RecognizerConfig {
+    /// The backend's name in the config.
+    pub fn backend(&self) -> &'static str {
+        match self {
+            Self::Auto(_) => "auto",
+            Self::Pocketsphinx(_) => "pocketsphinx",
+            Self::Vosk(_) => "vosk",
+            Self::Text(_) => "text",
         }
-        b => b,
-    };
-    tracing::info!(?backend, "opening the recognizer");
-    let inner: Box<dyn Recognizer> = match backend {
-        Backend::Text => Box::new(text::TextRecognizer::stdin()),
-        Backend::Pocketsphinx => open_pocketsphinx(cfg, grammar)?,
-        Backend::Vosk | Backend::Auto => open_vosk(cfg, grammar)?,
-    };
-    Ok(Box::new(MinConfidence {
-        inner,
-        min: cfg.min_confidence,
-    }))
+    }
+
+    /// The backend `auto` picks in this build (other backends: themselves), by name.
+    pub fn resolved_backend(&self) -> Result<&'static str, AsrError> {
+        Ok(match self.choose()? {
+            Choice::Text => "text",
+            Choice::Pocketsphinx(_) => "pocketsphinx",
+            Choice::Vosk(_) => "vosk",
+        })
+    }
+
+    fn choose(&self) -> Result<Choice<'_>, AsrError> {
+        Ok(match self {
+            Self::Text(_) => Choice::Text,
+            Self::Pocketsphinx(c) => Choice::Pocketsphinx(c),
+            Self::Vosk(c) => Choice::Vosk(c),
+            Self::Auto(auto) => match &auto.vosk {
+                Some(v) if cfg!(feature = "vosk") => Choice::Vosk(v),
+                _ if cfg!(feature = "pocketsphinx") => Choice::Pocketsphinx(&auto.pocketsphinx),
+                _ => {
+                    return Err(NotInBuild {
+                        kind: "recognizer",
+                        backend: "pocketsphinx",
+                        feature: Some("pocketsphinx"),
+                    }
+                    .into());
+                }
+            },
+        })
+    }
+
+    /// Makes the recognizer, restricted to `grammar`. Model problems are found here, at
+    /// start-up ([`AsrError::Model`], [`AsrError::Grammar`]); a backend that is not
+    /// compiled in is [`AsrError::NotInBuild`].
+    pub fn open(&self, grammar: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
+        let choice = self.choose()?;
+        tracing::info!(backend = self.resolved_backend()?, "opening the recognizer");
+        let (inner, min): (Box<dyn Recognizer>, f32) = match choice {
+            Choice::Text => (Box::new(text::TextRecognizer::stdin()), 0.0),
+            Choice::Pocketsphinx(c) => (open_pocketsphinx(c, grammar)?, c.min_confidence),
+            Choice::Vosk(c) => (open_vosk(c, grammar)?, c.min_confidence),
+        };
+        Ok(if min > 0.0 {
+            Box::new(MinConfidence { inner, min })
+        } else {
+            inner
+        })
+    }
+}
+
+/// The backend a config opens, `auto` resolved.
+enum Choice<'a> {
+    Text,
+    Pocketsphinx(&'a PocketSphinxConfig),
+    Vosk(&'a VoskConfig),
 }
 
 #[cfg(feature = "pocketsphinx")]
 fn open_pocketsphinx(
-    cfg: &RecognizerConfig,
+    cfg: &PocketSphinxConfig,
     grammar: &Grammar,
 ) -> Result<Box<dyn Recognizer>, AsrError> {
     Ok(Box::new(pocketsphinx::PocketSphinx::new(cfg, grammar)?))
 }
 
 #[cfg(not(feature = "pocketsphinx"))]
-fn open_pocketsphinx(_: &RecognizerConfig, _: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
-    Err(AsrError::NotBuilt {
+fn open_pocketsphinx(_: &PocketSphinxConfig, _: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
+    Err(NotInBuild {
+        kind: "recognizer",
         backend: "pocketsphinx",
-        feature: "pocketsphinx",
-    })
+        feature: Some("pocketsphinx"),
+    }
+    .into())
 }
 
 #[cfg(feature = "vosk")]
-fn open_vosk(cfg: &RecognizerConfig, grammar: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
-    let dir = cfg.vosk_model_dir.as_deref().ok_or_else(|| {
-        AsrError::Model("no Vosk model configured (set `vosk_model_dir`)".to_owned())
-    })?;
-    Ok(Box::new(vosk::Vosk::new(dir, grammar)?))
+fn open_vosk(cfg: &VoskConfig, grammar: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
+    Ok(Box::new(vosk::Vosk::new(&cfg.model_dir, grammar)?))
 }
 
 #[cfg(not(feature = "vosk"))]
-fn open_vosk(_: &RecognizerConfig, _: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
-    Err(AsrError::NotBuilt {
+fn open_vosk(_: &VoskConfig, _: &Grammar) -> Result<Box<dyn Recognizer>, AsrError> {
+    Err(NotInBuild {
+        kind: "recognizer",
         backend: "vosk",
-        feature: "vosk",
-    })
+        feature: Some("vosk"),
+    }
+    .into())
 }
 
 /// Rejects results below a confidence.
@@ -254,52 +361,116 @@ mod tests {
     #[test]
     fn config_from_toml_with_defaults() {
         let cfg: RecognizerConfig =
-            toml::from_str("backend = \"text\"\nmin_confidence = 0.5").unwrap();
-        assert_eq!(cfg.backend, Backend::Text);
-        assert_eq!(cfg.min_confidence, 0.5);
-        assert_eq!(cfg.hmm_dir, RecognizerConfig::default().hmm_dir);
-        let empty: RecognizerConfig = toml::from_str("").unwrap();
-        assert_eq!(empty, RecognizerConfig::default());
-        let text = toml::to_string(&RecognizerConfig::default()).unwrap();
+            toml::from_str("backend = \"pocketsphinx\"\nmin_confidence = 0.5").unwrap();
+        let RecognizerConfig::Pocketsphinx(p) = &cfg else {
+            panic!("{cfg:?}")
+        };
+        assert_eq!(p.min_confidence, 0.5);
+        assert_eq!(p.hmm_dir, PocketSphinxConfig::default().hmm_dir);
+        let text: RecognizerConfig = toml::from_str("backend = \"text\"").unwrap();
+        assert_eq!(text, RecognizerConfig::Text(TextRecognizerConfig {}));
+        let auto: RecognizerConfig = toml::from_str(
+            "backend = \"auto\"\n[vosk]\nmodel_dir = \"/opt/vosk\"\n[pocketsphinx]\nmin_confidence = 0.25\n",
+        )
+        .unwrap();
+        let RecognizerConfig::Auto(a) = &auto else {
+            panic!("{auto:?}")
+        };
         assert_eq!(
-            toml::from_str::<RecognizerConfig>(&text).unwrap(),
-            RecognizerConfig::default()
+            a.vosk.as_ref().map(|v| v.model_dir.clone()),
+            Some("/opt/vosk".into())
+        );
+        assert_eq!(a.pocketsphinx.min_confidence, 0.25);
+        for cfg in [RecognizerConfig::default(), cfg, text, auto] {
+            let written = toml::to_string(&cfg).unwrap();
+            assert_eq!(toml::from_str::<RecognizerConfig>(&written).unwrap(), cfg);
+        }
+    }
+
+    #[test]
+    fn settings_of_another_backend_are_refused_by_name() {
+        for (toml_text, key) in [
+            ("backend = \"text\"\nmin_confidence = 0.5", "min_confidence"),
+            (
+                "backend = \"vosk\"\nmodel_dir = \"/m\"\nhmm_dir = \"/h\"",
+                "hmm_dir",
+            ),
+            (
+                "backend = \"pocketsphinx\"\nmodel_dir = \"/m\"",
+                "model_dir",
+            ),
+            (
+                "backend = \"auto\"\nvosk_model_dir = \"/m\"",
+                "vosk_model_dir",
+            ),
+        ] {
+            let err = toml::from_str::<RecognizerConfig>(toml_text).unwrap_err();
+            assert!(
+                err.to_string().contains(&format!("unknown field `{key}`")),
+                "{toml_text}: {err}"
+            );
+        }
+        let err = toml::from_str::<RecognizerConfig>("backend = \"vosk\"").unwrap_err();
+        assert!(
+            err.to_string().contains("missing field `model_dir`"),
+            "{err}"
         );
     }
 
     #[test]
     fn backends_that_are_not_built_say_so() {
         let g = Grammar::for_sentences(&["yes".to_owned()]);
-        let mut cfg = RecognizerConfig {
-            backend: Backend::Vosk,
-            ..Default::default()
-        };
+        let vosk = RecognizerConfig::Vosk(VoskConfig {
+            model_dir: "/opt/vosk".into(),
+            min_confidence: 0.0,
+        });
         if !cfg!(feature = "vosk") {
-            assert!(matches!(
-                open(&cfg, &g),
-                Err(AsrError::NotBuilt {
-                    feature: "vosk",
-                    ..
-                })
-            ));
+            let err = vosk.open(&g).err().expect("vosk opened");
+            assert_eq!(
+                err.to_string(),
+                "the vosk recognizer is not in this build; rebuild waymark with `--features vosk`"
+            );
         }
-        cfg.backend = Backend::Pocketsphinx;
         if !cfg!(feature = "pocketsphinx") {
+            let cfg = RecognizerConfig::Pocketsphinx(PocketSphinxConfig::default());
             assert!(matches!(
-                open(&cfg, &g),
-                Err(AsrError::NotBuilt {
-                    feature: "pocketsphinx",
+                cfg.open(&g),
+                Err(AsrError::NotInBuild(NotInBuild {
+                    feature: Some("pocketsphinx"),
                     ..
-                })
+                }))
             ));
-        }
-        cfg.backend = Backend::Auto;
-        if !cfg!(feature = "pocketsphinx") && !cfg!(feature = "vosk") {
-            let err = open(&cfg, &g)
+            let err = RecognizerConfig::default()
+                .open(&g)
                 .err()
                 .map(|e| e.to_string())
                 .unwrap_or_default();
             assert!(err.contains("--features pocketsphinx"), "{err}");
+        }
+        // The text recognizer is always built.
+        let text = RecognizerConfig::Text(TextRecognizerConfig {});
+        assert_eq!(text.open(&g).unwrap().name(), "text");
+    }
+
+    #[test]
+    fn auto_prefers_vosk_only_when_it_is_built_and_configured() {
+        let auto = RecognizerConfig::default();
+        let with_vosk = RecognizerConfig::Auto(AutoRecognizerConfig {
+            vosk: Some(VoskConfig {
+                model_dir: "/opt/vosk".into(),
+                min_confidence: 0.0,
+            }),
+            ..AutoRecognizerConfig::default()
+        });
+        if cfg!(feature = "pocketsphinx") {
+            assert_eq!(auto.resolved_backend().unwrap(), "pocketsphinx");
+        }
+        if cfg!(feature = "vosk") {
+            assert_eq!(with_vosk.resolved_backend().unwrap(), "vosk");
+        } else if cfg!(feature = "pocketsphinx") {
+            assert_eq!(with_vosk.resolved_backend().unwrap(), "pocketsphinx");
+        } else {
+            assert!(with_vosk.resolved_backend().is_err());
         }
     }
 }

@@ -13,7 +13,7 @@
 //! the end) is rejected too.
 //!
 //! The threshold depends on what the sentence would do: strict
-//! ([`RecognizerConfig::reject_below_per_frame`]) for answers and cancel, which act at
+//! ([`PocketSphinxConfig::reject_below_per_frame`]) for answers and cancel, which act at
 //! once; looser for questions and looser still for requests to go somewhere, which the
 //! dialog confirms with a yes/no question. Measured on the fixtures the ratio separates
 //! only partly (see the tests' table): with one threshold of −16, 34 of 64 in-grammar
@@ -33,7 +33,7 @@ use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::path::Path;
 use std::ptr;
 
-use crate::asr::{AsrError, Grammar, Heard, Recognizer, RecognizerConfig};
+use crate::asr::{AsrError, Grammar, Heard, PocketSphinxConfig, Recognizer};
 use crate::intent::Intent;
 
 /// Opaque `ps_decoder_t`.
@@ -352,7 +352,7 @@ impl PocketSphinx {
     /// Loads the model of `cfg` (`hmm_dir`, `dict_path`, `phone_lm_path`) restricted to
     /// `grammar`. Missing files are [`AsrError::Model`] naming the path; words missing
     /// from the dictionary are [`AsrError::Grammar`] naming the words.
-    pub fn new(cfg: &RecognizerConfig, grammar: &Grammar) -> Result<Self, AsrError> {
+    pub fn new(cfg: &PocketSphinxConfig, grammar: &Grammar) -> Result<Self, AsrError> {
         require(&cfg.hmm_dir, "acoustic model directory")?;
         for file in ["mdef", "means", "variances", "transition_matrices"] {
             require(&cfg.hmm_dir.join(file), "acoustic model file")?;

@@ -65,7 +65,7 @@ impl TextRecognizer {
                 match reader.read_line(&mut line) {
                     Ok(0) => Err(ended()),
                     Ok(_) => Ok(line),
-                    Err(e) => Err(AsrError::Decode(format!("reading the text input: {e}"))),
+                    Err(source) => Err(AsrError::Input { source }),
                 }
             }
         }
@@ -110,5 +110,39 @@ mod tests {
         let mut r = TextRecognizer::from_reader(Box::new(std::io::Cursor::new("men’s room\n")));
         assert_eq!(r.end().unwrap().text, "men's room");
         assert!(r.end().is_err());
+    }
+
+    #[test]
+    fn text_recognizer_conformance() {
+        use crate::asr::conformance::{Utterance, recognizer_conformance};
+        let mut r = TextRecognizer::from_lines([
+            "Yes.",
+            "yes",
+            "YES",
+            "",
+            " ",
+            "",
+            "Take me to Room 104",
+            "take me to room 104",
+            "take me to room 104",
+        ]);
+        let audio = vec![0i16; 8000];
+        recognizer_conformance(
+            &mut r,
+            &[
+                Utterance {
+                    pcm: &audio,
+                    expected: Some("yes"),
+                },
+                Utterance {
+                    pcm: &audio,
+                    expected: None,
+                },
+                Utterance {
+                    pcm: &audio,
+                    expected: Some("take me to room 104"),
+                },
+            ],
+        );
     }
 }

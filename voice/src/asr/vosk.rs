@@ -97,7 +97,11 @@ impl Recognizer for Vosk {
         self.recognizer
             .accept_waveform(pcm)
             .map(|_| ())
-            .map_err(|e| AsrError::Decode(format!("vosk: {e:?}")))
+            .map_err(|e| AsrError::Backend {
+                backend: "vosk",
+                what: "accepting audio",
+                source: Box::new(e),
+            })
     }
 
     fn end(&mut self) -> Result<Heard, AsrError> {

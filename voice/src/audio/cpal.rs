@@ -912,9 +912,11 @@ impl Speaker for PlaybackSpeaker {
     fn speak(&mut self, text: &str) -> Result<(), SpeakError> {
         self.out.stop();
         let pcm = self.synth.synthesize(text)?;
-        self.out
-            .play(&pcm)
-            .map_err(|e| SpeakError::Speak(e.to_string()))
+        self.out.play(&pcm).map_err(|e| SpeakError::Speak {
+            backend: "espeak",
+            reason: "cannot play the prompt".to_owned(),
+            source: Some(Box::new(e)),
+        })
     }
 
     fn is_speaking(&mut self) -> bool {

@@ -12,7 +12,7 @@ use std::sync::{Mutex, OnceLock};
 
 use espeakng_sys as es;
 
-use super::{SpeakError, SpeakerConfig, Synthesizer};
+use super::{SpeakError, Synthesizer, VoiceSettings};
 use crate::audio::Pcm;
 
 /// espeak-ng's normal pitch (its scale is 0–100).
@@ -53,7 +53,7 @@ fn engine() -> Result<&'static Mutex<Engine>, SpeakError> {
             }))
         })
         .as_ref()
-        .map_err(|e| SpeakError::Init(e.clone()))
+        .map_err(|e| SpeakError::init("espeak", e.clone()))
 }
 
 /// The synth callback: appends each chunk of samples to the `Vec<i16>` in `user_data`.
@@ -85,11 +85,11 @@ pub struct EspeakSynthesizer {
 
 impl EspeakSynthesizer {
     /// A synthesizer with `cfg`'s voice, rate (clamped to 80–450 words per minute) and
-    /// pitch; `cfg.backend` is not looked at.
+    /// pitch.
     ///
     /// Errors: [`SpeakError::Init`] when the library cannot start or the voice is unknown
     /// (`espeak-ng --voices` lists them).
-    pub fn new(cfg: &SpeakerConfig) -> Result<Self, SpeakError> {
+    pub fn new(cfg: &VoiceSettings) -> Result<Self, SpeakError> {
         let sample_rate = {
             let eng = lock(engine()?)?;
             eng.sample_rate
@@ -108,8 +108,9 @@ impl EspeakSynthesizer {
     ///
     /// Errors: [`SpeakError::Init`] naming the voice when it is unknown.
     pub fn set_voice(&mut self, voice: &str) -> Result<(), SpeakError> {
-        let c = CString::new(voice)
-            .map_err(|_| SpeakError::Init(format!("espeak-ng voice {voice:?} contains NUL")))?;
+        let c = CString::new(voice).map_err(|_| {
+            SpeakError::init("espeak", format!("espeak-ng voice {voice:?} contains NUL"))
+        })?;
         let _eng = lock(engine()?)?;
         apply_voice(&c)?;
         self.voice = c;
@@ -149,10 +150,13 @@ fn apply_voice(voice: &CString) -> Result<(), SpeakError> {
     // so no other thread uses the library meanwhile.
     let err = unsafe { es::espeak_SetVoiceByName(voice.as_ptr()) };
     if err != es::espeak_ERROR_EE_OK {
-        return Err(SpeakError::Init(format!(
-            "espeak-ng has no voice {:?} (error {err}); `espeak-ng --voices` lists them",
-            voice.to_string_lossy()
-        )));
+        return Err(SpeakError::init(
+            "espeak",
+            format!(
+                "espeak-ng has no voice {:?} (error {err}); `espeak-ng --voices` lists them",
+                voice.to_string_lossy()
+            ),
+        ));
     }
     Ok(())
 }
@@ -162,9 +166,10 @@ fn set_parameter(param: es::espeak_PARAMETER, value: c_int) -> Result<(), SpeakE
     // SAFETY: plain values; the caller holds the engine lock.
     let err = unsafe { es::espeak_SetParameter(param, value, 0) };
     if err != es::espeak_ERROR_EE_OK {
-        return Err(SpeakError::Speak(format!(
-            "espeak-ng refused parameter {param} = {value} (error {err})"
-        )));
+        return Err(SpeakError::speak(
+            "espeak",
+            format!("espeak-ng refused parameter {param} = {value} (error {err})"),
+        ));
     }
     Ok(())
 }
@@ -175,8 +180,11 @@ impl Synthesizer for EspeakSynthesizer {
     }
 
     fn synthesize(&mut self, text: &str) -> Result<Pcm, SpeakError> {
-        let c = CString::new(text.replace('\0', " "))
-            .map_err(|e| SpeakError::Speak(format!("text for espeak-ng: {e}")))?;
+        let c = CString::new(text.replace('\0', " ")).map_err(|e| SpeakError::Speak {
+            backend: "espeak",
+            reason: "the text cannot be passed to espeak-ng".to_owned(),
+            source: Some(Box::new(e)),
+        })?;
         let eng = lock(engine()?)?;
         apply_voice(&self.voice)?;
         set_parameter(es::espeak_PARAMETER_espeakRATE, self.rate_wpm as c_int)?;
@@ -205,9 +213,10 @@ impl Synthesizer for EspeakSynthesizer {
         // SAFETY: no arguments; waits for nothing in synchronous mode but is harmless.
         unsafe { es::espeak_Synchronize() };
         if err != es::espeak_ERROR_EE_OK {
-            return Err(SpeakError::Speak(format!(
-                "espeak-ng failed to synthesise {text:?} (error {err})"
-            )));
+            return Err(SpeakError::speak(
+                "espeak",
+                format!("espeak-ng failed to synthesise {text:?} (error {err})"),
+            ));
         }
         Ok(Pcm::new(buf, eng.sample_rate))
     }
@@ -219,7 +228,7 @@ mod tests {
 
     #[test]
     fn rate_is_clamped() {
-        let mut s = EspeakSynthesizer::new(&SpeakerConfig::default()).unwrap();
+        let mut s = EspeakSynthesizer::new(&VoiceSettings::default()).unwrap();
         s.set_rate_wpm(10);
         assert_eq!(s.rate_wpm(), 80);
         s.set_rate_wpm(1000);

@@ -76,7 +76,11 @@ impl Speaker for TextSpeaker {
         let now = (self.clock)();
         writeln!(self.out, "{text}")
             .and_then(|()| self.out.flush())
-            .map_err(|e| SpeakError::Speak(format!("writing a prompt: {e}")))?;
+            .map_err(|e| SpeakError::Speak {
+                backend: "text",
+                reason: "cannot write the prompt".to_owned(),
+                source: Some(Box::new(e)),
+            })?;
         self.until_s = Some(now + estimate_duration_s(text, self.rate_wpm));
         Ok(())
     }

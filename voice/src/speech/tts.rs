@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use tts::{Tts, UtteranceId};
 
 use super::text::estimate_duration_s;
-use super::{SpeakError, Speaker, SpeakerConfig};
+use super::{SpeakError, Speaker, VoiceSettings};
 
 /// How long to wait for the connection, voice list and settings (the daemon starts its
 /// espeak-ng module on the first connection, which takes seconds on a loaded machine).
@@ -75,8 +75,8 @@ fn onto(v: f32, (min, normal, max): (f32, f32, f32)) -> f32 {
 }
 
 enum Request {
-    Speak(String, Sender<Result<UtteranceId, String>>),
-    Stop(Sender<Result<(), String>>),
+    Speak(String, Sender<Result<UtteranceId, SpeakError>>),
+    Stop(Sender<Result<(), SpeakError>>),
 }
 
 /// What the callbacks and the caller share.
@@ -133,25 +133,26 @@ impl TtsSpeaker {
     /// `SPEECHD_ADDRESS` unset; its socket missing; the daemon refusing or not answering;
     /// no voices (the espeak-ng module is missing or failed); no voice matching
     /// `cfg.voice` (a speech-dispatcher voice name or a language tag such as `en-us`).
-    pub fn new(cfg: &SpeakerConfig) -> Result<Self, SpeakError> {
+    pub fn new(cfg: &VoiceSettings) -> Result<Self, SpeakError> {
         let address = std::env::var("SPEECHD_ADDRESS").map_err(|_| {
-            SpeakError::Init(
+            SpeakError::init(
+                "tts",
                 "speech-dispatcher: SPEECHD_ADDRESS is not set (start a daemon, e.g. \
                  packaging/speech-dispatcher/speechd.sh, and set \
-                 SPEECHD_ADDRESS=unix_socket:PATH); not autospawning one"
-                    .to_owned(),
+                 SPEECHD_ADDRESS=unix_socket:PATH); not autospawning one",
             )
         })?;
         if let Some(path) = address.strip_prefix("unix_socket:")
             && !Path::new(path).exists()
         {
-            return Err(SpeakError::Init(format!(
-                "speech-dispatcher: no socket (is the daemon running?): {path}"
-            )));
+            return Err(SpeakError::init(
+                "tts",
+                format!("speech-dispatcher: no socket (is the daemon running?): {path}"),
+            ));
         }
         let state = Arc::new(Mutex::new(State::default()));
         let (req_tx, req_rx) = mpsc::channel::<Request>();
-        let (init_tx, init_rx) = mpsc::channel::<Result<(), String>>();
+        let (init_tx, init_rx) = mpsc::channel::<Result<(), SpeakError>>();
         let (exit_tx, exit_rx) = mpsc::channel::<()>();
         let thread_state = state.clone();
         let settings = cfg.clone();
@@ -170,16 +171,23 @@ impl TtsSpeaker {
                 }
                 let _ = exit_tx.send(());
             })
-            .map_err(|e| SpeakError::Init(format!("cannot start the speech thread: {e}")))?;
+            .map_err(|e| SpeakError::Init {
+                backend: "tts",
+                reason: "cannot start the speech thread".to_owned(),
+                source: Some(Box::new(e)),
+            })?;
         match init_rx.recv_timeout(INIT_TIMEOUT) {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(SpeakError::Init(format!("speech-dispatcher: {e}"))),
+            Ok(Err(e)) => return Err(e),
             Err(_) => {
                 // The thread is stuck inside libspeechd; it is left behind, detached.
-                return Err(SpeakError::Init(format!(
-                    "speech-dispatcher did not answer within {} s: {address}",
-                    INIT_TIMEOUT.as_secs()
-                )));
+                return Err(SpeakError::init(
+                    "tts",
+                    format!(
+                        "speech-dispatcher did not answer within {} s: {address}",
+                        INIT_TIMEOUT.as_secs()
+                    ),
+                ));
             }
         }
         tracing::info!(%address, "speaking through speech-dispatcher");
@@ -199,10 +207,10 @@ impl TtsSpeaker {
 
     fn request<T>(
         &mut self,
-        make: impl FnOnce(Sender<Result<T, String>>) -> Request,
+        make: impl FnOnce(Sender<Result<T, SpeakError>>) -> Request,
     ) -> Result<T, SpeakError> {
         if let Some(why) = &self.broken {
-            return Err(SpeakError::Init(why.clone()));
+            return Err(SpeakError::init("tts", why.clone()));
         }
         let (tx, rx) = mpsc::channel();
         let sent = self
@@ -214,7 +222,7 @@ impl TtsSpeaker {
         }
         match rx.recv_timeout(REPLY_TIMEOUT) {
             Ok(Ok(v)) => Ok(v),
-            Ok(Err(e)) => Err(SpeakError::Speak(format!("speech-dispatcher: {e}"))),
+            Ok(Err(e)) => Err(e),
             Err(RecvTimeoutError::Timeout) => Err(self.mark_broken(format!(
                 "speech-dispatcher did not answer within {} s",
                 REPLY_TIMEOUT.as_secs()
@@ -228,38 +236,61 @@ impl TtsSpeaker {
     fn mark_broken(&mut self, why: String) -> SpeakError {
         tracing::warn!("{why}");
         self.broken = Some(why.clone());
-        SpeakError::Init(why)
+        SpeakError::init("tts", why)
+    }
+}
+
+/// An error of the `tts` crate while starting, kept as the source.
+fn init_failed(reason: &'static str) -> impl FnOnce(tts::Error) -> SpeakError {
+    move |e| SpeakError::Init {
+        backend: "tts",
+        reason: format!("speech-dispatcher: {reason}"),
+        source: Some(Box::new(e)),
+    }
+}
+
+/// An error of the `tts` crate while speaking, kept as the source.
+fn speak_failed(reason: &'static str) -> impl FnOnce(tts::Error) -> SpeakError {
+    move |e| SpeakError::Speak {
+        backend: "tts",
+        reason: format!("speech-dispatcher: {reason}"),
+        source: Some(Box::new(e)),
     }
 }
 
 /// Connects and configures; runs on the speech thread.
-fn connect(cfg: &SpeakerConfig, state: &Arc<Mutex<State>>) -> Result<Tts, String> {
-    let mut tts = Tts::new(tts::Backends::SpeechDispatcher).map_err(|e| e.to_string())?;
+fn connect(cfg: &VoiceSettings, state: &Arc<Mutex<State>>) -> Result<Tts, SpeakError> {
+    let mut tts =
+        Tts::new(tts::Backends::SpeechDispatcher).map_err(init_failed("cannot connect"))?;
     let s = state.clone();
     tts.on_utterance_end(Some(Box::new(move |id| finished(&s, id))))
-        .map_err(|e| e.to_string())?;
+        .map_err(init_failed("cannot follow utterances"))?;
     let s = state.clone();
     tts.on_utterance_stop(Some(Box::new(move |id| finished(&s, id))))
-        .map_err(|e| e.to_string())?;
+        .map_err(init_failed("cannot follow utterances"))?;
     let rate = onto(
         speechd_rate(cfg.clamped_rate_wpm()),
         (tts.min_rate(), tts.normal_rate(), tts.max_rate()),
     );
-    tts.set_rate(rate).map_err(|e| e.to_string())?;
+    tts.set_rate(rate)
+        .map_err(init_failed("cannot set the rate"))?;
     if let Some(p) = cfg.clamped_pitch() {
         let pitch = onto(
             speechd_pitch(p),
             (tts.min_pitch(), tts.normal_pitch(), tts.max_pitch()),
         );
-        tts.set_pitch(pitch).map_err(|e| e.to_string())?;
+        tts.set_pitch(pitch)
+            .map_err(init_failed("cannot set the pitch"))?;
     }
-    let voices = tts.voices().map_err(|e| e.to_string())?;
+    let voices = tts
+        .voices()
+        .map_err(init_failed("cannot list the voices"))?;
     if voices.is_empty() {
-        return Err(
-            "no voices: is speech-dispatcher-espeak-ng installed and its module \
-                    running (see the daemon's log)?"
-                .to_owned(),
-        );
+        return Err(SpeakError::init(
+            "tts",
+            "speech-dispatcher: no voices: is speech-dispatcher-espeak-ng installed and its \
+             module running (see the daemon's log)?",
+        ));
     }
     let want = cfg.voice.to_lowercase();
     let found = voices
@@ -271,14 +302,19 @@ fn connect(cfg: &SpeakerConfig, state: &Arc<Mutex<State>>) -> Result<Tts, String
                 .find(|v| v.language().as_str().to_lowercase() == want)
         });
     match found {
-        Some(v) => tts.set_voice(v).map_err(|e| e.to_string())?,
+        Some(v) => tts
+            .set_voice(v)
+            .map_err(init_failed("cannot set the voice"))?,
         None => {
             let mut names: Vec<String> = voices.iter().take(8).map(|v| v.name()).collect();
             names.sort();
-            return Err(format!(
-                "no voice {:?} (some there are: {})",
-                cfg.voice,
-                names.join(", ")
+            return Err(SpeakError::init(
+                "tts",
+                format!(
+                    "speech-dispatcher: no voice {:?} (some there are: {})",
+                    cfg.voice,
+                    names.join(", ")
+                ),
             ));
         }
     }
@@ -292,13 +328,16 @@ fn serve(tts: &mut Tts, requests: &Receiver<Request>) {
             Request::Speak(text, reply) => {
                 let r = match tts.speak(text, true) {
                     Ok(Some(id)) => Ok(id),
-                    Ok(None) => Err("no utterance id".to_owned()),
-                    Err(e) => Err(e.to_string()),
+                    Ok(None) => Err(SpeakError::speak(
+                        "tts",
+                        "speech-dispatcher gave no utterance id",
+                    )),
+                    Err(e) => Err(speak_failed("cannot speak")(e)),
                 };
                 let _ = reply.send(r);
             }
             Request::Stop(reply) => {
-                let _ = reply.send(tts.stop().map(|_| ()).map_err(|e| e.to_string()));
+                let _ = reply.send(tts.stop().map(|_| ()).map_err(speak_failed("cannot stop")));
             }
         }
     }
