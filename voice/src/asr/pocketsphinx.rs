@@ -25,6 +25,11 @@
 //! the JSGF (a loop of common words) was tried and won even on clean in-grammar speech
 //! whatever its weight; it is not used.
 //!
+//! A failed utterance never breaks the next: [`Recognizer::end`] ends both decoders'
+//! utterances whatever the first one's result, and each decoder remembers whether its
+//! utterance is still open, so that the next [`Recognizer::begin`] closes one that a
+//! failure left open before starting again.
+//!
 //! The library is not thread-safe per decoder; [`PocketSphinx`] owns its decoders
 //! exclusively (it is `Send`, not `Sync`), and every call goes through `&mut self`.
 #![allow(unsafe_code)]
@@ -102,6 +107,13 @@ struct Decoder {
     config: *mut CmdLn,
     /// The argument strings `config` points into; they must outlive it.
     _args: Vec<CString>,
+    /// True from a successful `ps_start_utt` until a successful `ps_end_utt`: an
+    /// utterance that [`Decoder::start`] must close before starting another.
+    in_utterance: bool,
+    /// Tests: the next [`Decoder::finish`] fails before ending the utterance, as a
+    /// failing `ps_end_utt` would leave it.
+    #[cfg(test)]
+    fail_next_finish: bool,
 }
 
 // SAFETY: a `Decoder` exclusively owns its `ps_decoder_t` and `cmd_ln_t` (no clone, no
@@ -155,6 +167,9 @@ impl Decoder {
             ps,
             config,
             _args: owned,
+            in_utterance: false,
+            #[cfg(test)]
+            fail_next_finish: false,
         })
     }
 
@@ -193,11 +208,21 @@ impl Decoder {
         Ok(())
     }
 
+    /// Starts an utterance, first closing one that is still open (abandoned, or left
+    /// open by a failure): the library refuses to start while one is open.
     fn start(&mut self) -> Result<(), AsrError> {
+        if self.in_utterance {
+            // SAFETY: live decoder, exclusively borrowed. The result is not needed: the
+            // utterance is being thrown away.
+            let rc = unsafe { ps_end_utt(self.ps) };
+            tracing::debug!(rc, "pocketsphinx: closed an utterance left open");
+            self.in_utterance = false;
+        }
         // SAFETY: live decoder, exclusively borrowed.
         if unsafe { ps_start_utt(self.ps) } < 0 {
             return Err(AsrError::Decode("ps_start_utt failed".into()));
         }
+        self.in_utterance = true;
         Ok(())
     }
 
@@ -216,10 +241,15 @@ impl Decoder {
     /// Ends the utterance: the hypothesis (without fillers), the summed acoustic score
     /// of its path and the number of frames.
     fn finish(&mut self) -> Result<Decoded, AsrError> {
+        #[cfg(test)]
+        if std::mem::take(&mut self.fail_next_finish) {
+            return Err(AsrError::Decode("ps_end_utt failed (injected)".into()));
+        }
         // SAFETY: live decoder, exclusively borrowed.
         if unsafe { ps_end_utt(self.ps) } < 0 {
             return Err(AsrError::Decode("ps_end_utt failed".into()));
         }
+        self.in_utterance = false;
         let mut score = 0i32;
         // SAFETY: live decoder; `score` is a valid out pointer. The returned string is
         // owned by the decoder and valid until the next decoder call, so it is copied
@@ -431,13 +461,9 @@ impl Recognizer for PocketSphinx {
     }
 
     fn begin(&mut self) -> Result<(), AsrError> {
-        if self.in_utterance {
-            // A previous utterance was abandoned; close it first.
-            self.grammar.finish()?;
-            if let Some((p, _)) = &mut self.phone {
-                p.finish()?;
-            }
-        }
+        // Each decoder closes an utterance still open (an abandoned one, or one that a
+        // failure left open) before starting.
+        self.in_utterance = false;
         self.grammar.start()?;
         if let Some((p, _)) = &mut self.phone {
             p.start()?;
@@ -465,11 +491,15 @@ impl Recognizer for PocketSphinx {
             });
         }
         self.in_utterance = false;
-        let g = self.grammar.finish()?;
+        // End both utterances before looking at either result: a failure of one must
+        // not leave the other open.
+        let g = self.grammar.finish();
+        let p = self.phone.as_mut().map(|(p, t)| (p.finish(), *t));
+        let g = g?;
         let in_grammar = self.phrases.contains(&g.text);
-        let (phone_ascr, llr_per_frame, confidence) = match &mut self.phone {
+        let (phone_ascr, llr_per_frame, confidence) = match p {
             Some((p, thresholds)) => {
-                let p = p.finish()?;
+                let p = p?;
                 let llr = if g.frames == 0 || !in_grammar {
                     f64::NEG_INFINITY
                 } else {
@@ -505,5 +535,86 @@ impl Recognizer for PocketSphinx {
             text: g.text,
             confidence,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::audio::wav;
+
+    fn fixture(name: &str) -> Vec<i16> {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../tests/fixtures/wav")
+            .join(name);
+        wav::read_16k(&path).unwrap().samples
+    }
+
+    fn recognizer() -> PocketSphinx {
+        let grammar = Grammar::for_sentences(&[
+            "yes".to_owned(),
+            "no".to_owned(),
+            "cancel".to_owned(),
+            "where am i".to_owned(),
+        ]);
+        PocketSphinx::new(&PocketSphinxConfig::default(), &grammar).unwrap()
+    }
+
+    /// What `r` hears of `yes` twice in a row, with the scores (PocketSphinx adapts its
+    /// cepstral mean from utterance to utterance, so history matters).
+    fn twice(r: &mut PocketSphinx, yes: &[i16]) -> Vec<(Heard, Scores)> {
+        (0..2)
+            .map(|i| {
+                let heard = r
+                    .recognize(yes)
+                    .unwrap_or_else(|e| panic!("utterance {i} after the failure: {e}"));
+                (heard, r.last_scores().clone())
+            })
+            .collect()
+    }
+
+    /// The defect: `end()` gave up at the grammar decoder's failure and left the phone
+    /// decoder in its utterance, so the library refused every later start. Fails on the
+    /// code before the fix (every later utterance is an error). After a failed end the
+    /// next utterances decode exactly as after a `cancel` that ended normally.
+    #[test]
+    fn a_failed_end_does_not_break_the_next_utterance() {
+        let yes = fixture("en-us-190-yes-clean.wav");
+        let cancel = fixture("en-us-130-cancel-clean.wav");
+        let mut normal = recognizer();
+        assert_eq!(normal.recognize(&cancel).unwrap().text, "cancel");
+        let expected = twice(&mut normal, &yes);
+        assert_eq!(expected[0].0.text, "yes");
+
+        for failing in ["grammar", "phone"] {
+            let mut r = recognizer();
+            r.begin().unwrap();
+            r.feed(&cancel).unwrap();
+            match failing {
+                "grammar" => r.grammar.fail_next_finish = true,
+                _ => r.phone.as_mut().unwrap().0.fail_next_finish = true,
+            }
+            assert!(matches!(r.end(), Err(AsrError::Decode(_))));
+            assert_eq!(
+                twice(&mut r, &yes),
+                expected,
+                "after a failed {failing} end"
+            );
+        }
+    }
+
+    /// An utterance abandoned half-way (begin, feed, begin again) is closed as if it had
+    /// ended, and the next one decodes as after a normal one.
+    #[test]
+    fn an_abandoned_utterance_is_closed() {
+        let yes = fixture("en-us-190-yes-clean.wav");
+        let cancel = fixture("en-us-130-cancel-clean.wav");
+        let mut normal = recognizer();
+        normal.recognize(&cancel).unwrap();
+        let expected = twice(&mut normal, &yes);
+        let mut r = recognizer();
+        r.begin().unwrap();
+        r.feed(&cancel).unwrap();
+        assert_eq!(twice(&mut r, &yes), expected);
     }
 }
