@@ -229,6 +229,163 @@ mod tests {
         );
     }
 
+    /// Every section the TOML reaches refuses a key it does not know, naming the key and
+    /// the valid ones — at the top, in nested sections and inside every backend variant
+    /// (internally tagged enums). Each row fails without `deny_unknown_fields` on the
+    /// struct it names.
+    #[test]
+    fn every_section_refuses_unknown_keys_by_name() {
+        let rows: &[(&str, &str, &str)] = &[
+            ("top level", "[dialgo]\nunits = \"feet\"\n", "dialgo"),
+            (
+                "DialogConfig",
+                "[dialog]\nstale_after = 0.2\n",
+                "stale_after",
+            ),
+            (
+                "DialogConfig.guidance (radians)",
+                "[dialog.guidance]\nlookahead_m = 2\n",
+                "guidance",
+            ),
+            (
+                "GuidanceSection",
+                "[guidance]\nlookahead = 2\n",
+                "lookahead",
+            ),
+            ("SkeletonConfig", "[skeleton]\nmin_spur = 1\n", "min_spur"),
+            (
+                "PlannerConfig",
+                "[planner]\nsnap_radius = 3\n",
+                "snap_radius",
+            ),
+            (
+                "WalkerConfig",
+                "[walker]\nturn_rate_deg_s = 45\n",
+                "turn_rate_deg_s",
+            ),
+            ("PlacementConfig", "[placement]\nrange = 4\n", "range"),
+            (
+                "SimLocalizerConfig",
+                "[localizer]\nbackend = \"sim\"\nlatency = 0.1\n",
+                "latency",
+            ),
+            (
+                "Blackout",
+                "[localizer]\nbackend = \"sim\"\nblackouts = [{ start_s = 1, end_s = 2, why = \"x\" }]\n",
+                "why",
+            ),
+            (
+                "ArucoConfig",
+                "[localizer]\nbackend = \"aruco\"\nintrinsics = \"c.yml\"\n",
+                "intrinsics",
+            ),
+            (
+                "OpenCvCameraConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.camera]\nbackend = \"opencv\"\ndevice = 0\n",
+                "device",
+            ),
+            (
+                "SimCameraConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.camera]\nbackend = \"sim\"\nfocal = 900\n",
+                "focal",
+            ),
+            (
+                "SerialTurretConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.turret]\nbackend = \"serial\"\nbaudrate = 9600\n",
+                "baudrate",
+            ),
+            (
+                "SimTurretConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.turret]\nbackend = \"sim\"\nkp = 0.5\n",
+                "kp",
+            ),
+            (
+                "Dynamics",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.turret]\nbackend = \"sim\"\n[localizer.turret.dynamics]\ngain = 0.5\n",
+                "gain",
+            ),
+            (
+                "TrackerConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker]\nhandover_m = 0.3\n",
+                "handover_m",
+            ),
+            (
+                "FilterConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.filter]\ngate = 9\n",
+                "gate",
+            ),
+            (
+                "NoiseModel",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.filter.noise]\nsigma = 1\n",
+                "sigma",
+            ),
+            (
+                "SweepConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.sweep]\nfov_deg = 60\n",
+                "fov_deg",
+            ),
+            (
+                "HealthConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.health]\nresidual = 0.3\n",
+                "residual",
+            ),
+            ("VoiceSection", "[voice]\nvolume = 3\n", "volume"),
+            (
+                "PocketSphinxConfig",
+                "[voice.recognizer]\nbackend = \"pocketsphinx\"\nvosk_model_dir = \"/m\"\n",
+                "vosk_model_dir",
+            ),
+            (
+                "VoskConfig",
+                "[voice.recognizer]\nbackend = \"vosk\"\nmodel_dir = \"/m\"\nmodel = \"/m\"\n",
+                "model",
+            ),
+            (
+                "TextRecognizerConfig",
+                "[voice.recognizer]\nbackend = \"text\"\nmin_confidence = 0.5\n",
+                "min_confidence",
+            ),
+            (
+                "AutoRecognizerConfig",
+                "[voice.recognizer]\nbackend = \"auto\"\nhmm_dir = \"/h\"\n",
+                "hmm_dir",
+            ),
+            (
+                "VoiceSettings",
+                "[voice.speaker]\nbackend = \"espeak\"\nrate = 200\n",
+                "rate",
+            ),
+            (
+                "TextSpeakerConfig",
+                "[voice.speaker]\nbackend = \"text\"\nvoice = \"en-us\"\n",
+                "voice",
+            ),
+            ("VadConfig", "[voice.vad]\nhangover = 0.3\n", "hangover"),
+            ("QueueConfig", "[voice.queue]\nmin_gap = 0.3\n", "min_gap"),
+            (
+                "AudioSection",
+                "[voice.audio]\nmicrophone = \"x\"\n",
+                "microphone",
+            ),
+        ];
+        let mut accepted = Vec::new();
+        for (section, text, key) in rows {
+            let err = match Config::parse(text) {
+                Ok(_) => {
+                    accepted.push(format!("{section}: `{key}` was accepted"));
+                    continue;
+                }
+                Err(e) => format!("{e:#}"),
+            };
+            assert!(
+                err.contains(&format!("unknown field `{key}`, expected"))
+                    || err.contains(&format!("unknown field `{key}`, there are no fields")),
+                "{section}: the key or the valid ones are not named: {err}"
+            );
+        }
+        assert!(accepted.is_empty(), "{accepted:#?}");
+    }
+
     #[test]
     fn rfc3339_shape() {
         let s = now_rfc3339();

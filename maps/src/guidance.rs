@@ -65,7 +65,7 @@ pub fn leg(from: &Pose2, to: Point2<f64>, heading_at_to_rad: Option<f64>) -> Leg
 
 /// Tolerances of guidance. Angles in radians, distances in metres.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GuidanceConfig {
     /// While walking, a heading error above this asks for a new rotation.
     pub heading_tolerance_rad: f64,

@@ -89,7 +89,7 @@ const SNAP_SLACK_M: f64 = 2.0;
 
 /// Tuning of the [`Planner`]. Distances in metres, angles in radians.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PlannerConfig {
     /// Farthest distance from an end to its snap point on the path graph.
     pub snap_radius_m: f64,

@@ -50,7 +50,7 @@ use crate::grid::{OccupancyGrid, is_free_value};
 
 /// Settings of the skeleton and the path graph.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SkeletonConfig {
     /// Dead-end edges from a junction shorter than this are pruned, metres.
     pub min_spur_m: f64,

@@ -90,9 +90,12 @@ pub enum Action {
 
 /// Settings of the dialog. Read from the app's TOML; every field has a default.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DialogConfig {
-    /// Tolerances of guidance (heading bands, radii, off-route distance).
+    /// Tolerances of guidance (heading bands, radii, off-route distance). Not read from
+    /// a config file (it is in radians): the app's `[guidance]` section, in degrees,
+    /// sets it, so a `guidance` key here is refused rather than silently overwritten.
+    #[serde(skip)]
     pub guidance: GuidanceConfig,
     /// A pose older than this (seconds) is stale: no movement prompt is given from it.
     pub stale_after_s: f64,

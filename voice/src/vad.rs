@@ -23,7 +23,7 @@
 
 /// Settings of the endpointer. Every field has a default.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct VadConfig {
     /// Speech is this many dB above the noise floor.
     pub onset_db: f64,

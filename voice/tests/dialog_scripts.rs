@@ -879,15 +879,25 @@ fn config_reads_from_toml() {
         verbosity = "expert"
         [units.steps]
         step_length_m = 0.7
-        [guidance]
-        off_route_m = 1.5
         "#,
     )
     .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(config.stale_after_s, 0.4);
     assert_eq!(config.verbosity, Verbosity::Expert);
     assert_eq!(config.units, Units::Steps { step_length_m: 0.7 });
-    assert_eq!(config.guidance.off_route_m, 1.5);
+    // The guidance tolerances (radians inside) come from the app's `[guidance]` section
+    // in degrees; here they are refused, not silently overwritten later.
+    let err = toml::from_str::<DialogConfig>("[guidance]\noff_route_m = 1.5\n").unwrap_err();
+    assert!(
+        err.to_string().contains("unknown field `guidance`"),
+        "{err}"
+    );
+    let err = toml::from_str::<DialogConfig>("stale_after = 0.2").unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("unknown field `stale_after`, expected one of `stale_after_s`"),
+        "{err}"
+    );
     assert_eq!(config.off_route_s, 3.0);
     assert_eq!(config.repeat_min_s, 4.0);
     assert_eq!(config.min_confidence, 0.5);

@@ -46,7 +46,7 @@ use super::{Laser, LaserError, LaserInfo, LaserScan};
 
 /// Settings of the Hokuyo driver.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct HokuyoConfig {
     /// The serial port's path (default `/dev/ttyACM0`, the URG-04LX's USB port).
     pub port: String,

@@ -26,7 +26,7 @@ use crate::sim::{SimContext, SimWorld};
 
 /// Settings of the simulated laser (all have defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SimLaserConfig {
     /// Standard deviation of the range noise, metres (default 0.01).
     pub range_sigma_m: f64,

@@ -36,6 +36,7 @@ pub fn tracking_range_m(marker_length_m: f64) -> f64 {
 
 /// A time interval in which the simulated camera sees no marker.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Blackout {
     /// Start, seconds (inclusive).
     pub start_s: f64,
@@ -51,7 +52,7 @@ impl Blackout {
 
 /// Settings of the simulated localizer (all have defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SimLocalizerConfig {
     /// Standard deviation of the position error per axis, metres (default 0.05).
     pub position_sigma_m: f64,

@@ -39,7 +39,7 @@ pub enum WalkerCommand {
 
 /// How the simulated person moves.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct WalkerConfig {
     /// Turning rate when asked to turn "slowly", rad/s (default 45°/s).
     pub turn_rate_rad_s: f64,

@@ -18,7 +18,7 @@ type Matrix3x6 = SMatrix<f64, 3, 6>;
 
 /// Measurement noise of a pose from one face, growing linearly with range.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct NoiseModel {
     /// Position standard deviation per axis at zero range, metres (default 0.02).
     pub position_sigma_m: f64,
@@ -53,7 +53,7 @@ impl NoiseModel {
 
 /// Settings of the [`PoseFilter`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FilterConfig {
     /// Spectral density of the white acceleration in x and y, (m/s²)²·s (default 0.1).
     pub accel_psd: f64,

@@ -28,7 +28,7 @@ use waymark_maps::pose::Pose3;
 
 /// Settings of the map health checks.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct HealthConfig {
     /// A face seen farther than this from its database position disagrees, metres
     /// (default 0.3).

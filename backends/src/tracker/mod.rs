@@ -53,7 +53,7 @@ use crate::localizer::sim::tracking_range_m;
 
 /// Settings of the [`MarkerTracker`] (all have defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrackerConfig {
     /// The tracked cuboid is kept until another comes this much closer, metres
     /// (default 0.2, the paper's hysteresis).

@@ -17,7 +17,7 @@ use waymark_maps::angle;
 
 /// Settings of the search sweep (degrees, as in the config file).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SweepConfig {
     /// The camera's horizontal field of view, degrees (default 60).
     pub horizontal_fov_deg: f64,

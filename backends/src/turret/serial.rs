@@ -69,7 +69,7 @@ const REPORT_SLACK_DEG: f64 = 1.0;
 
 /// Settings of the serial turret driver.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SerialTurretConfig {
     /// The serial port's path (default `/dev/ttyUSB0`, the Arduino's USB adapter).
     pub port: String,

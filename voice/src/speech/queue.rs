@@ -25,7 +25,7 @@ use crate::prompt::Priority;
 
 /// Timing rules of the [`PromptQueue`].
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct QueueConfig {
     /// Queued Information older than this is dropped (default 5 s).
     pub information_max_wait_s: f64,
