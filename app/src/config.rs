@@ -221,7 +221,40 @@ impl Config {
         let cfg: Config = toml::from_str(text)?;
         let cfg = cfg.finish();
         cfg.dialog.check_safety()?;
+        cfg.check_localizer_safety()?;
         Ok(cfg)
+    }
+
+    /// The marker tracker's limits that protect the wearer: a pose is never published
+    /// from a detection older than `max_age_s`, and the tracker searches once it has had
+    /// none for `lost_after_s`; neither may exceed 1 s.
+    fn check_localizer_safety(&self) -> Result<(), waymark_voice::dialog::UnsafeSetting> {
+        let LocalizerConfig::Aruco(a) = &self.localizer else {
+            return Ok(());
+        };
+        let checks = [
+            (
+                "[localizer.tracker] max_age_s",
+                a.tracker.max_age_s,
+                "a pose older than 1 s is not where a walking person is",
+            ),
+            (
+                "[localizer.tracker] lost_after_s",
+                a.tracker.lost_after_s,
+                "a tracker that goes on coasting for more than 1 s without a marker guides on guesses",
+            ),
+        ];
+        for (key, value, why) in checks {
+            if !(value > 0.0 && value <= 1.0) {
+                return Err(waymark_voice::dialog::UnsafeSetting {
+                    key,
+                    value,
+                    allowed: "above 0 and at most 1 s",
+                    why,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Applies the sections that feed into others (guidance into the dialog).
@@ -317,6 +350,163 @@ mod tests {
         );
     }
 
+    /// Every section the TOML reaches refuses a key it does not know, naming the key and
+    /// the valid ones — at the top, in nested sections and inside every backend variant
+    /// (internally tagged enums). Each row fails without `deny_unknown_fields` on the
+    /// struct it names.
+    #[test]
+    fn every_section_refuses_unknown_keys_by_name() {
+        let rows: &[(&str, &str, &str)] = &[
+            ("top level", "[dialgo]\nunits = \"feet\"\n", "dialgo"),
+            (
+                "DialogConfig",
+                "[dialog]\nstale_after = 0.2\n",
+                "stale_after",
+            ),
+            (
+                "DialogConfig.guidance (radians)",
+                "[dialog.guidance]\nlookahead_m = 2\n",
+                "guidance",
+            ),
+            (
+                "GuidanceSection",
+                "[guidance]\nlookahead = 2\n",
+                "lookahead",
+            ),
+            ("SkeletonConfig", "[skeleton]\nmin_spur = 1\n", "min_spur"),
+            (
+                "PlannerConfig",
+                "[planner]\nsnap_radius = 3\n",
+                "snap_radius",
+            ),
+            (
+                "WalkerConfig",
+                "[walker]\nturn_rate_rad_s = 0.8\n",
+                "turn_rate_rad_s",
+            ),
+            ("PlacementConfig", "[placement]\nrange = 4\n", "range"),
+            (
+                "SimLocalizerConfig",
+                "[localizer]\nbackend = \"sim\"\nlatency = 0.1\n",
+                "latency",
+            ),
+            (
+                "Blackout",
+                "[localizer]\nbackend = \"sim\"\nblackouts = [{ start_s = 1, end_s = 2, why = \"x\" }]\n",
+                "why",
+            ),
+            (
+                "ArucoConfig",
+                "[localizer]\nbackend = \"aruco\"\nintrinsics = \"c.yml\"\n",
+                "intrinsics",
+            ),
+            (
+                "OpenCvCameraConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.camera]\nbackend = \"opencv\"\ndevice = 0\n",
+                "device",
+            ),
+            (
+                "SimCameraConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.camera]\nbackend = \"sim\"\nfocal = 900\n",
+                "focal",
+            ),
+            (
+                "SerialTurretConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.turret]\nbackend = \"serial\"\nbaudrate = 9600\n",
+                "baudrate",
+            ),
+            (
+                "SimTurretConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.turret]\nbackend = \"sim\"\nkp = 0.5\n",
+                "kp",
+            ),
+            (
+                "Dynamics",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.turret]\nbackend = \"sim\"\n[localizer.turret.dynamics]\ngain = 0.5\n",
+                "gain",
+            ),
+            (
+                "TrackerConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker]\nhandover_m = 0.3\n",
+                "handover_m",
+            ),
+            (
+                "FilterConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.filter]\ngate = 9\n",
+                "gate",
+            ),
+            (
+                "NoiseModel",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.filter.noise]\nsigma = 1\n",
+                "sigma",
+            ),
+            (
+                "SweepConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.sweep]\nfov_deg = 60\n",
+                "fov_deg",
+            ),
+            (
+                "HealthConfig",
+                "[localizer]\nbackend = \"aruco\"\n[localizer.tracker.health]\nresidual = 0.3\n",
+                "residual",
+            ),
+            ("VoiceSection", "[voice]\nvolume = 3\n", "volume"),
+            (
+                "PocketSphinxConfig",
+                "[voice.recognizer]\nbackend = \"pocketsphinx\"\nvosk_model_dir = \"/m\"\n",
+                "vosk_model_dir",
+            ),
+            (
+                "VoskConfig",
+                "[voice.recognizer]\nbackend = \"vosk\"\nmodel_dir = \"/m\"\nmodel = \"/m\"\n",
+                "model",
+            ),
+            (
+                "TextRecognizerConfig",
+                "[voice.recognizer]\nbackend = \"text\"\nmin_confidence = 0.5\n",
+                "min_confidence",
+            ),
+            (
+                "AutoRecognizerConfig",
+                "[voice.recognizer]\nbackend = \"auto\"\nhmm_dir = \"/h\"\n",
+                "hmm_dir",
+            ),
+            (
+                "VoiceSettings",
+                "[voice.speaker]\nbackend = \"espeak\"\nrate = 200\n",
+                "rate",
+            ),
+            (
+                "TextSpeakerConfig",
+                "[voice.speaker]\nbackend = \"text\"\nvoice = \"en-us\"\n",
+                "voice",
+            ),
+            ("VadConfig", "[voice.vad]\nhangover = 0.3\n", "hangover"),
+            ("QueueConfig", "[voice.queue]\nmin_gap = 0.3\n", "min_gap"),
+            (
+                "AudioSection",
+                "[voice.audio]\nmicrophone = \"x\"\n",
+                "microphone",
+            ),
+        ];
+        let mut accepted = Vec::new();
+        for (section, text, key) in rows {
+            let err = match Config::parse(text) {
+                Ok(_) => {
+                    accepted.push(format!("{section}: `{key}` was accepted"));
+                    continue;
+                }
+                Err(e) => format!("{e:#}"),
+            };
+            assert!(
+                err.contains(&format!("unknown field `{key}`, expected"))
+                    || err.contains(&format!("unknown field `{key}`, there are no fields")),
+                "{section}: the key or the valid ones are not named: {err}"
+            );
+        }
+        assert!(accepted.is_empty(), "{accepted:#?}");
+    }
+
     #[test]
     fn safety_limits_are_refused_with_the_reason() {
         let err = Config::parse("[dialog]\nstale_after_s = 2.0\n").unwrap_err();
@@ -332,33 +522,48 @@ mod tests {
             "{err:#}"
         );
         Config::parse("[dialog]\nstale_after_s = 1.0\n").unwrap();
+        let err =
+            Config::parse("[localizer]\nbackend = \"aruco\"\n[localizer.tracker]\nmax_age_s = 3\n")
+                .unwrap_err();
+        assert!(
+            format!("{err:#}").contains("max_age_s = 3 is refused"),
+            "{err:#}"
+        );
     }
 
-    /// Every `key = value` path of a TOML table, `section.sub.key`.
-    fn leaf_keys(v: &toml::Value, prefix: &str, out: &mut std::collections::BTreeSet<String>) {
-        match v {
-            toml::Value::Table(t) => {
-                for (k, v) in t {
-                    let path = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    if v.is_table() {
-                        leaf_keys(v, &path, out);
-                    } else {
-                        out.insert(path);
+    use std::collections::{BTreeMap, BTreeSet};
+
+    /// The keys directly in each table (values that are not tables), by table path.
+    fn table_keys(v: &toml::Value) -> BTreeMap<String, BTreeSet<String>> {
+        fn walk(t: &toml::Table, path: &str, out: &mut BTreeMap<String, BTreeSet<String>>) {
+            let keys = out.entry(path.to_owned()).or_default();
+            let mut subs = Vec::new();
+            for (k, v) in t {
+                match v {
+                    toml::Value::Table(sub) => subs.push((k.clone(), sub)),
+                    _ => {
+                        keys.insert(k.clone());
                     }
                 }
             }
-            _ => {
-                out.insert(prefix.to_owned());
+            for (k, sub) in subs {
+                let p = if path.is_empty() {
+                    k
+                } else {
+                    format!("{path}.{k}")
+                };
+                walk(sub, &p, out);
             }
         }
+        let mut out = BTreeMap::new();
+        if let toml::Value::Table(t) = v {
+            walk(t, "", &mut out);
+        }
+        out.retain(|_, k| !k.is_empty());
+        out
     }
 
-    /// The template with its commented-out optional keys (`# key = value` right after a
-    /// comment) uncommented.
+    /// `text` with its commented-out optional keys (`# key = value`) uncommented.
     fn with_optional_keys(text: &str) -> String {
         text.lines()
             .map(|l| match l.strip_prefix("# ") {
@@ -375,6 +580,43 @@ mod tests {
             .join("\n")
     }
 
+    /// The alternative backends shown as `#| ` lines: each run of them a configuration
+    /// of its own.
+    fn snippets(text: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut current: Vec<&str> = Vec::new();
+        for l in text.lines() {
+            match l.strip_prefix("#|") {
+                Some(rest) => current.push(rest.strip_prefix(' ').unwrap_or(rest)),
+                None if !current.is_empty() => {
+                    out.push(current.join("\n"));
+                    current.clear();
+                }
+                None => {}
+            }
+        }
+        if !current.is_empty() {
+            out.push(current.join("\n"));
+        }
+        out
+    }
+
+    /// Every key line of `text` follows a comment that says what it means.
+    fn every_key_is_explained(text: &str) {
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            let key_line = !l.starts_with('#') && !l.starts_with('[') && l.contains(" = ");
+            // A backend named right under its header is explained where it is shown whole.
+            let selector = l.starts_with("backend = ") && i > 0 && lines[i - 1].starts_with('[');
+            if key_line && !selector {
+                assert!(
+                    i > 0 && lines[i - 1].starts_with('#'),
+                    "`{l}` has no comment above it"
+                );
+            }
+        }
+    }
+
     #[test]
     fn the_printed_default_parses_back_to_the_defaults() {
         let text = default_file();
@@ -388,28 +630,36 @@ mod tests {
     #[test]
     fn the_printed_default_has_every_key_each_with_its_meaning() {
         let text = default_file();
-        let mut printed = std::collections::BTreeSet::new();
-        leaf_keys(&toml::from_str(&text).unwrap(), "", &mut printed);
-        let mut defaults = std::collections::BTreeSet::new();
-        leaf_keys(
-            &toml::Value::try_from(Config::default()).unwrap(),
-            "",
-            &mut defaults,
-        );
+        let printed = table_keys(&toml::from_str(&text).unwrap());
+        let defaults = table_keys(&toml::Value::try_from(Config::default()).unwrap());
         assert_eq!(printed, defaults, "keys printed vs keys the defaults have");
         // The optional keys shown commented out are real keys (unknown ones are errors).
         let all = with_optional_keys(&text);
         assert_ne!(all, text, "no optional keys found");
         Config::parse(&all).unwrap_or_else(|e| panic!("{e:#}"));
-        // Every key line follows a comment that says what it means.
-        let lines: Vec<&str> = text.lines().collect();
-        for (i, l) in lines.iter().enumerate() {
-            let key_line = !l.starts_with('#') && !l.starts_with('[') && l.contains(" = ");
-            if key_line {
-                assert!(
-                    i > 0 && lines[i - 1].starts_with('#'),
-                    "`{l}` has no comment above it"
-                );
+        every_key_is_explained(&text);
+        // Each alternative backend shown is a valid configuration, and every table it
+        // writes has all of that backend's keys (a table naming only the backend, whose
+        // keys are shown in another alternative, is a selector).
+        let alternatives = snippets(&text);
+        assert!(alternatives.len() >= 6, "{}", alternatives.len());
+        for snippet in &alternatives {
+            every_key_is_explained(snippet);
+            let parsed = Config::parse(&with_optional_keys(snippet))
+                .unwrap_or_else(|e| panic!("{e:#}\n{snippet}"));
+            let _ = parsed;
+            let cfg = Config::parse(snippet).unwrap_or_else(|e| panic!("{e:#}\n{snippet}"));
+            let written = table_keys(&toml::from_str(snippet).unwrap());
+            let full = table_keys(&toml::Value::try_from(cfg).unwrap());
+            for (table, keys) in &written {
+                let selector = keys.len() == 1 && keys.contains("backend");
+                if !selector {
+                    assert_eq!(
+                        Some(keys),
+                        full.get(table),
+                        "[{table}] of the alternative:\n{snippet}"
+                    );
+                }
             }
         }
     }

@@ -128,7 +128,7 @@ fn walk_with(
             &mut scripted
         }
     };
-    let mut mouth = TextMouth::new(f64::from(cfg.voice.speaker.rate_wpm));
+    let mut mouth = TextMouth::new(f64::from(cfg.voice.speaker.rate_wpm()));
     let mut print = |e: &Entry| println!("{e}");
     let mut options = w.options.clone();
     options.realtime = live;

@@ -199,17 +199,15 @@ pub fn open_recognizer(
     destinations: &[Destination],
 ) -> anyhow::Result<Box<dyn Recognizer>> {
     let rc = &cfg.voice.recognizer;
-    let vosk = match rc.backend {
-        waymark_voice::asr::Backend::Vosk => true,
-        waymark_voice::asr::Backend::Auto => cfg!(feature = "vosk") && rc.vosk_model_dir.is_some(),
-        _ => false,
-    };
-    let sayable = match waymark_voice::asr::lexicon::Lexicon::load(&rc.dict_path) {
-        Ok(lexicon) if !vosk => lexicon.for_grammar(destinations),
+    let sayable = match rc
+        .dictionary()
+        .map(waymark_voice::asr::lexicon::Lexicon::load)
+    {
+        Some(Ok(lexicon)) => lexicon.for_grammar(destinations),
         _ => destinations.to_vec(),
     };
     let grammar = waymark_voice::asr::grammar::Grammar::for_dialog(&sayable);
-    waymark_voice::asr::open(&cfg.voice.recognizer, &grammar)
+    rc.open(&grammar)
         .context("cannot start the speech recognizer")
 }
 
@@ -304,7 +302,11 @@ pub fn run(cfg: &Config, args: &GuideArgs) -> anyhow::Result<()> {
             // Check the building and the recognizer before anything is written.
             let site = args.site.load(cfg)?;
             let recognizer = open_recognizer(cfg, &site.bundle.destinations)?;
-            let synth = waymark_voice::speech::open_synthesizer(&cfg.voice.speaker)
+            let synth = cfg
+                .voice
+                .speaker
+                .synthesizer()
+                .and_then(|s| s.open())
                 .context("cannot start speech synthesis")?;
             let started = Instant::now();
             let r = run_wav(cfg, args, pcm, Some(recognizer), synth)?;

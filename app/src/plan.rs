@@ -318,7 +318,9 @@ pub fn pronunciation_warnings(
     if destinations.is_empty() {
         return Vec::new();
     }
-    let dict = &cfg.voice.recognizer.dict_path;
+    let Some(dict) = cfg.voice.recognizer.dictionary() else {
+        return Vec::new(); // Vosk or text: no dictionary of ours to check against
+    };
     match waymark_voice::asr::lexicon::Lexicon::load(dict) {
         Ok(lexicon) => lexicon
             .check(destinations)
@@ -326,7 +328,8 @@ pub fn pronunciation_warnings(
             .map(|u| format!("pronunciation: {u}"))
             .collect(),
         Err(e) => vec![format!(
-            "pronunciations not checked: {e} (install pocketsphinx-en-us, or set              [voice.recognizer] dict_path)"
+            "pronunciations not checked: {e} (install pocketsphinx-en-us, or set \
+             [voice.recognizer] dict_path)"
         )],
     }
 }

@@ -10,6 +10,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
+use waymark_backends::OpenContext;
 use waymark_backends::localizer::{Blackout, Localizer, LocalizerConfig};
 use waymark_backends::sim::walker::Walker;
 use waymark_backends::sim::world::SimContext;
@@ -138,11 +139,11 @@ pub fn sim_walk(
         c.blackouts.extend(blackout);
     }
     let localizer = loc_cfg
-        .open_with(
-            Some(&ctx),
-            Some(site.bundle.markers.clone()),
-            waymark_maps::survey::RigGeometry::default(),
-        )
+        .open(&OpenContext {
+            sim: Some(&ctx),
+            markers: Some(&site.bundle.markers),
+            rig: waymark_maps::survey::RigGeometry::default(),
+        })
         .context("cannot start the localizer")?;
     let session = NavigationSession::new(&site.bundle, &session_config(cfg));
     Ok(SimWalk {

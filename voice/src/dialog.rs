@@ -106,10 +106,11 @@ pub enum Action {
 /// Some settings protect the wearer and are refused past what is safe
 /// ([`DialogConfig::check_safety`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct DialogConfig {
     /// Tolerances of guidance (heading bands, radii, off-route distance). Not read from
-    /// the `[dialog]` section: the app's `[guidance]` section sets it, in degrees.
+    /// a config file (it is in radians): the app's `[guidance]` section, in degrees,
+    /// sets it, so a `guidance` key here is refused rather than silently overwritten.
     #[serde(skip)]
     pub guidance: GuidanceConfig,
     /// A pose older than this (seconds) is stale: no movement prompt is given from it.

@@ -96,7 +96,7 @@ impl Lexicon {
     }
 
     /// Reads a dictionary file (Debian's is at
-    /// [`super::RecognizerConfig::default`]`().dict_path`).
+    /// [`super::PocketSphinxConfig::default`]`().dict_path`).
     pub fn load(path: &Path) -> Result<Lexicon, LexiconError> {
         let bytes = std::fs::read(path).map_err(|source| LexiconError::Io {
             path: path.to_path_buf(),
@@ -364,7 +364,7 @@ mod tests {
     use waymark_maps::destination::{Category, DestinationsFile};
 
     use super::*;
-    use crate::asr::{Grammar, RecognizerConfig};
+    use crate::asr::Grammar;
 
     /// A small dictionary in the CMU format: every word of the grammar's fixed sentences
     /// and prefixes, a few place words, and none of "zero", "nguyen's", "breakroom".
@@ -634,7 +634,7 @@ c S IY
 
     #[test]
     fn the_debian_dictionary_knows_every_word_of_the_willow_destinations() {
-        let path = RecognizerConfig::default().dict_path;
+        let path = crate::asr::PocketSphinxConfig::default().dict_path;
         if !path.is_file() {
             println!(
                 "skipping: no pronunciation dictionary at {} (apt-get install \
@@ -674,7 +674,7 @@ c S IY
     fn pocketsphinx_refuses_what_the_check_flags_and_loads_the_fixed_grammar() {
         use crate::asr::AsrError;
         use crate::asr::pocketsphinx::PocketSphinx;
-        let cfg = RecognizerConfig::default();
+        let cfg = crate::asr::PocketSphinxConfig::default();
         if !cfg.dict_path.is_file() || !cfg.hmm_dir.is_dir() {
             println!(
                 "skipping: no PocketSphinx model at {}",
