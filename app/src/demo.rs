@@ -17,9 +17,7 @@ use clap::Args;
 use nalgebra::Point2;
 use waymark_maps::bundle::MapBundle;
 use waymark_maps::pose::position;
-use waymark_pipeline::drive::{
-    self, Drive, Ears, Entry, Journey, ScriptedWearer, TextMouth, TypedWearer,
-};
+use waymark_pipeline::drive::{Ears, Entry, ScriptedWearer, TextMouth, TypedWearer};
 use waymark_pipeline::render::{Canvas, colour};
 
 use crate::config::Config;
@@ -78,24 +76,7 @@ impl Default for DemoArgs {
     }
 }
 
-/// A finished walk: what happened, and on which building.
-pub struct Walk {
-    /// The run.
-    pub journey: Journey,
-    /// The building.
-    pub bundle: MapBundle,
-    /// How messages name the building.
-    pub label: String,
-    /// The distance from the wearer's true position to the last route's goal at the end.
-    pub final_distance_m: Option<f64>,
-}
-
-impl Walk {
-    /// The prompts said, in order.
-    pub fn said(&self) -> Vec<&str> {
-        self.journey.said()
-    }
-}
+pub use crate::site::Walk;
 
 /// The script: the given lines, else the demo's, else a trip to the last destination.
 fn script(args: &DemoArgs, bundle: &MapBundle, demo: bool) -> Vec<String> {
@@ -130,30 +111,12 @@ fn walk_with(
     };
     let mut mouth = TextMouth::new(f64::from(cfg.voice.speaker.rate_wpm()));
     let mut print = |e: &Entry| println!("{e}");
-    let mut options = w.options.clone();
-    options.realtime = live;
-    let journey = Drive {
-        session: w.session,
-        localizer: w.localizer,
-        walker: Some(w.walker),
+    w.run(
         ears,
-        mouth: &mut mouth,
-        options,
-        on_entry: if live { Some(&mut print) } else { None },
-    }
-    .run()?;
-    let final_distance_m = match (journey.destination_id.as_deref(), journey.track.last()) {
-        (Some(id), Some(end)) => {
-            drive::distance_to_goal(&w.site.bundle.destinations, id, position(end))
-        }
-        _ => None,
-    };
-    Ok(Walk {
-        journey,
-        bundle: w.site.bundle,
-        label: w.site.label,
-        final_distance_m,
-    })
+        &mut mouth,
+        live,
+        if live { Some(&mut print) } else { None },
+    )
 }
 
 /// Runs a scripted demo to its end without printing; used by `run` and by tests.

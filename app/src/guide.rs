@@ -31,10 +31,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use waymark_maps::destination::Destination;
-use waymark_maps::pose::position;
-use waymark_pipeline::drive::{
-    self, AudioEars, AudioSource, Drive, DriveError, Ears, Mouth, Started,
-};
+use waymark_pipeline::drive::{AudioEars, AudioSource, DriveError, Mouth, Started};
 use waymark_pipeline::session::Utterance;
 use waymark_voice::asr::Recognizer;
 use waymark_voice::audio::{self, Pcm, RATE_HZ};
@@ -232,29 +229,7 @@ pub fn walk_with_audio(
         Endpointer::new(cfg.voice.vad.clone(), RATE_HZ),
         recognizer,
     );
-    let ears: &mut dyn Ears = &mut ears;
-    let journey = Drive {
-        session: w.session,
-        localizer: w.localizer,
-        walker: Some(w.walker),
-        ears,
-        mouth,
-        options: w.options.clone(),
-        on_entry: None,
-    }
-    .run()?;
-    let final_distance_m = match (journey.destination_id.as_deref(), journey.track.last()) {
-        (Some(id), Some(end)) => {
-            drive::distance_to_goal(&w.site.bundle.destinations, id, position(end))
-        }
-        _ => None,
-    };
-    Ok(Walk {
-        journey,
-        bundle: w.site.bundle,
-        label: w.site.label,
-        final_distance_m,
-    })
+    w.run(&mut ears, mouth, false, None)
 }
 
 /// The scripted mode: `pcm` in, prompt WAVs from `synth` into `args.out` (created here).

@@ -15,7 +15,8 @@ use waymark_backends::localizer::{Blackout, Localizer, LocalizerConfig};
 use waymark_backends::sim::walker::Walker;
 use waymark_backends::sim::world::SimContext;
 use waymark_maps::bundle::MapBundle;
-use waymark_pipeline::drive::DriveOptions;
+use waymark_maps::pose::position;
+use waymark_pipeline::drive::{self, Drive, DriveOptions, Ears, Entry, Journey, Mouth};
 use waymark_pipeline::session::{NavigationSession, SessionConfig};
 use waymark_pipeline::site::{self, StartAt};
 
@@ -104,6 +105,62 @@ pub struct SimWalk {
     pub localizer: Box<dyn Localizer>,
     /// The loop's settings.
     pub options: DriveOptions,
+}
+
+/// A finished walk: what happened, and on which building.
+pub struct Walk {
+    /// The run.
+    pub journey: Journey,
+    /// The building.
+    pub bundle: MapBundle,
+    /// How messages name the building.
+    pub label: String,
+    /// The distance from the wearer's true position to the last route's goal at the end.
+    pub final_distance_m: Option<f64>,
+}
+
+impl Walk {
+    /// The prompts said, in order.
+    pub fn said(&self) -> Vec<&str> {
+        self.journey.said()
+    }
+}
+
+impl SimWalk {
+    /// Runs the one loop with these ears and this mouth (paced to the wall clock when
+    /// `realtime`; `on_entry` sees every transcript line as it happens).
+    pub fn run<'a>(
+        self,
+        ears: &'a mut dyn Ears,
+        mouth: &'a mut dyn Mouth,
+        realtime: bool,
+        on_entry: Option<&'a mut dyn FnMut(&Entry)>,
+    ) -> anyhow::Result<Walk> {
+        let mut options = self.options;
+        options.realtime = realtime;
+        let journey = Drive {
+            session: self.session,
+            localizer: self.localizer,
+            walker: Some(self.walker),
+            ears,
+            mouth,
+            options,
+            on_entry,
+        }
+        .run()?;
+        let final_distance_m = match (journey.destination_id.as_deref(), journey.track.last()) {
+            (Some(id), Some(end)) => {
+                drive::distance_to_goal(&self.site.bundle.destinations, id, position(end))
+            }
+            _ => None,
+        };
+        Ok(Walk {
+            journey,
+            bundle: self.site.bundle,
+            label: self.site.label,
+            final_distance_m,
+        })
+    }
 }
 
 /// The session settings of the configuration.

@@ -1,22 +1,9 @@
 //! `waymark plan` on the public maps of `../shared/data/maps`.
 
-use std::path::PathBuf;
-
 use waymark::config::Config;
 use waymark::plan::{MarkerArgs, PlanArgs, run};
 
-fn shared_maps() -> Option<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/maps");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "skipping: {} is absent (a fresh clone has no shared data)",
-            dir.display()
-        );
-        None
-    }
-}
+use crate::sites::shared_maps;
 
 #[test]
 fn plan_writes_graph_picture_and_bundle() {
