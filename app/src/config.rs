@@ -50,6 +50,7 @@
 //! path = "/var/lib/waymark/maps"
 //! ```
 
+use std::io::Write as _;
 use std::path::Path;
 
 use anyhow::Context;
@@ -295,11 +296,11 @@ pub struct ConfigArgs {
 /// file, when one was given, has been read and checked by then).
 pub fn run(cfg: &Config, args: &ConfigArgs) -> anyhow::Result<()> {
     if args.print_default {
-        print!("{}", default_file());
+        write!(std::io::stdout().lock(), "{}", default_file())?;
         return Ok(());
     }
     let text = toml::to_string(cfg).context("cannot print the configuration")?;
-    println!("# the settings in effect (the file is valid)\n{text}");
+    crate::outln!("# the settings in effect (the file is valid)\n{text}")?;
     Ok(())
 }
 

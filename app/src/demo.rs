@@ -110,7 +110,10 @@ fn walk_with(
         }
     };
     let mut mouth = TextMouth::new(f64::from(cfg.voice.speaker.rate_wpm()));
-    let mut print = |e: &Entry| println!("{e}");
+    let mut print = |e: &Entry| {
+        // A closed output ends the printing, not the walk.
+        let _ = crate::outln!("{e}");
+    };
     w.run(
         ears,
         &mut mouth,
@@ -132,7 +135,7 @@ pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
         let started = Instant::now();
         let w = simulate(cfg, args)?;
         for e in &w.journey.entries {
-            println!("{e}");
+            crate::outln!("{e}")?;
         }
         tracing::info!(
             wall_ms = started.elapsed().as_millis() as u64,
@@ -141,13 +144,13 @@ pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
         w
     };
     write_walk(&args.out, "demo.png", &walk)?;
-    println!();
-    report(&walk, args.interactive);
-    println!(
+    crate::outln!()?;
+    report(&walk, args.interactive)?;
+    crate::outln!(
         "wrote {} and {}",
         args.out.join("demo.png").display(),
         args.out.join("transcript.txt").display()
-    );
+    )?;
     if !walk.journey.arrived && !args.interactive {
         bail!(
             "the simulated walk on {} did not reach its destination",
@@ -158,10 +161,10 @@ pub fn run(cfg: &Config, args: &DemoArgs) -> anyhow::Result<()> {
 }
 
 /// Prints how the walk ended.
-pub fn report(walk: &Walk, interactive: bool) {
+pub fn report(walk: &Walk, interactive: bool) -> std::io::Result<()> {
     let j = &walk.journey;
     match (&j.destination_id, walk.final_distance_m) {
-        (Some(id), Some(d)) if j.arrived => println!(
+        (Some(id), Some(d)) if j.arrived => crate::outln!(
             "arrived at {id} after {:.1} s: walked {:.1} m, ended {:.2} m from the goal, {} bump{}",
             j.duration_s,
             j.walked_m(),
@@ -169,8 +172,8 @@ pub fn report(walk: &Walk, interactive: bool) {
             j.bumps,
             if j.bumps == 1 { "" } else { "s" }
         ),
-        _ if interactive => println!("ended after {:.0} s of simulated time", j.duration_s),
-        _ => println!(
+        _ if interactive => crate::outln!("ended after {:.0} s of simulated time", j.duration_s),
+        _ => crate::outln!(
             "did not arrive within {:.0} s of simulated time",
             j.duration_s
         ),
@@ -224,9 +227,9 @@ fn interactive(cfg: &Config, args: &DemoArgs) -> anyhow::Result<Walk> {
             }
         })
         .context("cannot start the input thread")?;
-    println!(
+    crate::outln!(
         "You are the wearer. Type what you say (e.g. \"take me to room 104\"), `quit` to end."
-    );
+    )?;
     let mut typed = TypedWearer::new(rx);
     walk_with(cfg, args, Some(&mut typed), true)
 }

@@ -5,6 +5,7 @@
 //! pixels, ArUco order), `rvec` (Rodrigues, radians), `tvec` (metres, camera frame),
 //! `reprojection_error_px` and `side_px`. Without, a short table.
 
+use std::io::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -44,7 +45,7 @@ pub fn run(args: &DetectArgs) -> anyhow::Result<()> {
     } else {
         out.push_str(&table(&found));
     }
-    print!("{out}");
+    write!(std::io::stdout().lock(), "{out}")?;
     Ok(())
 }
 

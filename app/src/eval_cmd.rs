@@ -368,9 +368,9 @@ impl EvalReport {
 pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let report = evaluate_files(args)?;
     if args.json {
-        println!("{}", report.to_json());
+        crate::outln!("{}", report.to_json())?;
     } else {
-        println!("{report}");
+        crate::outln!("{report}")?;
     }
     Ok(())
 }

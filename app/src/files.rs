@@ -1,6 +1,7 @@
 //! What the front-ends share around the pipelines: atomic file writes and a terminal
 //! progress bar for [`Progress`].
 
+use std::io::Write as _;
 use std::path::Path;
 use std::time::Duration;
 
@@ -68,4 +69,32 @@ impl Drop for Bar {
     fn drop(&mut self) {
         self.0.finish_and_clear();
     }
+}
+
+/// Writes a line to standard output, returning the error instead of panicking (a closed
+/// pipe, `waymark … | head`, is an error `main` treats as the end of output).
+pub fn write_stdout(args: std::fmt::Arguments<'_>) -> std::io::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(args)?;
+    out.write_all(b"\n")
+}
+
+/// `println!` that returns the error (see [`write_stdout`]); use with `?`.
+#[macro_export]
+macro_rules! outln {
+    () => {
+        $crate::files::write_stdout(format_args!(""))
+    };
+    ($($arg:tt)*) => {
+        $crate::files::write_stdout(format_args!($($arg)*))
+    };
+}
+
+/// True when `err` is, or was caused by, a closed standard output (a reader that went
+/// away): the end of output, not a failure.
+pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|e| {
+        e.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }

@@ -93,10 +93,10 @@ mod live {
             .map_or("room one oh four".to_string(), |d| {
                 waymark_voice::numbers::speakable(&d.name).to_lowercase()
             });
-        println!(
+        crate::outln!(
             "Listening on {} — say \"take me to {example}\" (Ctrl-C to stop).",
             mic.device_name()
-        );
+        )?;
         let source = MicSource {
             mic,
             buffer: Vec::new(),

@@ -261,7 +261,7 @@ pub fn run(args: &MapArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let summary = map_carmen(args)?;
-    println!("{summary}");
+    crate::outln!("{summary}")?;
     Ok(())
 }
 

@@ -475,8 +475,8 @@ pub fn run(
         write_site(r, &site_dir(out, &r.site))?;
     }
     write_atomic(&out.join("summary.md"), summary.as_bytes())?;
-    println!("{summary}");
-    println!("wrote {}", out.display());
+    crate::outln!("{summary}")?;
+    crate::outln!("wrote {}", out.display())?;
     Ok(reports)
 }
 

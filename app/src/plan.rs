@@ -11,6 +11,7 @@
 //! cells, a range shorter than one cell, a problem too large for memory) the command
 //! fails naming the map and creates no output folder. Every file is written atomically.
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -261,7 +262,7 @@ pub fn run(cfg: &Config, args: &PlanArgs) -> anyhow::Result<()> {
     }
     prepared.timings.push(("write outputs", t.elapsed()));
     let text = summary_text(&prepared, &out);
-    print!("{text}");
+    write!(std::io::stdout().lock(), "{text}")?;
     write_atomic(&out.join("summary.txt"), text.as_bytes())?;
     Ok(())
 }

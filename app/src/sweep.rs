@@ -7,6 +7,7 @@
 //! says which package to install.
 
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
@@ -288,8 +289,8 @@ pub fn run(cfg: &Config, args: &SweepArgs) -> anyhow::Result<()> {
     let table = markdown(&title, &rows);
     let png = plot_png(&title, &rows, 1000, 640)?;
     write_sweep(&out, &table, &png)?;
-    print!("{table}");
-    println!("\nwritten    {}", out.display());
+    write!(std::io::stdout().lock(), "{table}")?;
+    crate::outln!("\nwritten    {}", out.display())?;
     Ok(())
 }
 
