@@ -2,6 +2,12 @@
 //! paper's algorithm, ours and the lower bound — as a Markdown table (`sweep.md`) and a
 //! line plot (`sweep.png`, drawn with plotters).
 //!
+//! Decision: the sweep reproduces the paper's experiment, so it counts coverage with the
+//! paper's model (range and line of sight) unless `--camera-model` asks for the
+//! detectability model (`[placement.detection]`) that `waymark plan` places with. The
+//! paper's figures over-claim under corridor cuboids; the comparison with the paper
+//! needs its own model.
+//!
 //! The plot's text is drawn by plotters' pure-Rust `ab_glyph` backend with DejaVu Sans,
 //! read at run time from [`DEJAVU_SANS`]; without it the plot fails with an error that
 //! says which package to install.
@@ -16,6 +22,7 @@ use anyhow::{Context, anyhow};
 use clap::Args;
 use waymark_maps::edt::{self, ClearanceMap};
 use waymark_maps::grid::OccupancyGrid;
+use waymark_maps::placement::detection::Detection;
 use waymark_maps::placement::{LowerBound, PlacementConfig};
 use waymark_pipeline::prepare::{PrepareError, Progress, Stage, Steps, place};
 
@@ -45,6 +52,10 @@ pub struct SweepArgs {
     /// Do not show a progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Count coverage with the detectability model `waymark plan` uses (faces turned
+    /// towards the camera), not the paper's range and line of sight.
+    #[arg(long)]
+    pub camera_model: bool,
 }
 
 impl Default for SweepArgs {
@@ -55,6 +66,7 @@ impl Default for SweepArgs {
             ranges: vec![1.0, 2.0, 3.0, 4.25, 5.0, 6.0, 7.0],
             out: None,
             quiet: true,
+            camera_model: false,
         }
     }
 }
@@ -311,10 +323,18 @@ pub fn compute(cfg: &Config, args: &SweepArgs) -> anyhow::Result<(Vec<SweepRow>,
     let t = Instant::now();
     let clearance = edt::clearance_map(&source.grid);
     tracing::info!("clearance in {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
+    let placement = PlacementConfig {
+        detection: if args.camera_model {
+            cfg.placement.detection
+        } else {
+            Detection::paper()
+        },
+        ..cfg.placement
+    };
     let rows = sweep(
         &source.grid,
         &clearance,
-        &cfg.placement,
+        &placement,
         &args.ranges,
         &mut progress,
     )

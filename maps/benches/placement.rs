@@ -68,7 +68,8 @@ fn bench(c: &mut Criterion) {
                     let db =
                         faces::marker_db_for(&grid, &prep.better.markers, &FaceConfig::default())
                             .ok()?;
-                    let assoc = association::associate(&grid, &graph, &db, cfg.range_m);
+                    let assoc =
+                        association::associate(&grid, &graph, &db, cfg.range_m, &cfg.detection);
                     let report = audit::audit(&grid, &cm, &graph, &db, &AuditConfig::default());
                     Some((lb, assoc.covered_count(), report.failures.len()))
                 })

@@ -10,6 +10,8 @@
 //!   maps, the paper's evaluation, the pose graph against the chain, bad arguments.
 //! - `placement`: marker placement on the demo building: outputs, 100 % coverage by a
 //!   brute-force line of sight, `bound ≤ better ≤ paper`, bad input, the sweep.
+//! - `rendered`: the plan's coverage re-checked by rendering the camera at points along
+//!   every edge and running OpenCV's detector (feature `opencv`).
 //! - `sites`: a building that is not the demo (the Willow Garage office with its
 //!   destinations file), prepared once for the tests that walk through it.
 
@@ -19,4 +21,6 @@ mod guide;
 mod mapping;
 mod placement;
 mod plan;
+#[cfg(feature = "opencv")]
+mod rendered;
 mod sites;

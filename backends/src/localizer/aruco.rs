@@ -86,8 +86,12 @@ mod real {
     use crate::localizer::{Localizer, LocalizerError, LocalizerStatus};
     use crate::open::OpenContext;
     use crate::sim::camera::{SharedPanTilt, SimCamera};
-    use crate::tracker::{MarkerTracker, TrackerOutput, TrackerStatus};
+    use crate::tracker::{FrameState, MarkerTracker, TrackerOutput, TrackerStatus};
     use crate::turret::Turret;
+
+    /// A frame whose grey levels vary less than this (standard deviation, of 255) shows
+    /// nothing: a covered or failed lens. Its missing faces prove nothing.
+    const BLIND_STD_DEV: f64 = 2.0;
     use crate::vision::detect::{Detector, DetectorConfig, RoiConfig, choose_solution};
     use crate::vision::intrinsics::Intrinsics;
     use crate::vision::mosse::{MosseBridge, MosseConfig};
@@ -321,7 +325,20 @@ mod real {
                     tilt_rad: state.tilt_rad,
                 });
             }
-            let out = self.tracker.observe(frame.stamp_s, &observations);
+            let blind = {
+                let mut mean = opencv::core::Scalar::default();
+                let mut sd = opencv::core::Scalar::default();
+                opencv::core::mean_std_dev(&*image, &mut mean, &mut sd, &opencv::core::no_array())
+                    .is_ok_and(|()| sd[0] < BLIND_STD_DEV)
+            };
+            let out = self.tracker.observe_frame(
+                frame.stamp_s,
+                &observations,
+                FrameState {
+                    turret: Some((state.pan_rad, state.tilt_rad)),
+                    blind,
+                },
+            );
             let mut command = (out.turret.pan_rad, out.turret.tilt_rad);
             if let Some(mosse) = self.mosse.as_mut() {
                 let db = self.tracker.db();
@@ -475,6 +492,11 @@ mod tests {
         let mut reacquired_s = None;
         let started = std::time::Instant::now();
         let mut k = 0u32;
+        // Frames away from the deliberate blackout (the covered second and the 2 s after
+        // it, for the search to find a marker again) and from the first second (the
+        // filter's start), and how many of them gave a pose.
+        let away = |t: f64| t >= 1.0 && !(cover_from..cover_to + 2.0).contains(&t);
+        let (mut away_frames, mut away_poses) = (0u32, 0u32);
         loop {
             let t = f64::from(k) * dt;
             let x = x0 + speed * t;
@@ -486,7 +508,36 @@ mod tests {
                 pose: truth,
                 stamp_s: t,
             });
-            if let Some(p) = loc.poll(t).unwrap() {
+            let before = loc.stats().detections;
+            let polled = loc.poll(t).unwrap();
+            if std::env::var_os("WAYMARK_DEBUG_FRAMES").is_some() {
+                eprintln!(
+                    "t {t:.2} x {x:.2} pose {} det {} tracked {:?} missing {:?} suspects {:?} status {:?} turret {:?}",
+                    polled.is_some(),
+                    loc.stats().detections - before,
+                    loc.tracker().tracked(),
+                    loc.tracker()
+                        .missing()
+                        .iter()
+                        .map(|m| m.aruco_id)
+                        .collect::<Vec<_>>(),
+                    loc.tracker()
+                        .suspects()
+                        .iter()
+                        .map(|s| s.aruco_id)
+                        .collect::<Vec<_>>(),
+                    loc.status(),
+                    loc.last_output().map(|o| (
+                        o.turret.pan_rad.to_degrees().round(),
+                        o.turret.tilt_rad.to_degrees().round()
+                    ))
+                );
+            }
+            if away(t) {
+                away_frames += 1;
+                away_poses += u32::from(polled.is_some());
+            }
+            if let Some(p) = polled {
                 // Never a pose from a covered camera.
                 assert!(
                     !(cover_from..cover_to).contains(&p.stamp_s),
@@ -523,13 +574,16 @@ mod tests {
             .sqrt()
             .to_degrees();
         let stats = loc.stats();
+        let fresh = f64::from(away_poses) / f64::from(away_frames.max(1));
         println!(
             "corridor walk {x0}→{x1} m at {speed} m/s, {} frames in {:.1} s wall: {} poses, \
-             RMSE {:.1} cm (max {:.1} cm), heading RMSE {:.2}°, {} hand-overs, \
+             a fresh pose on {away_poses}/{away_frames} frames away from the blackout \
+             ({:.1} %), RMSE {:.1} cm (max {:.1} cm), heading RMSE {:.2}°, {} hand-overs, \
              {} ambiguity flips, reacquired {:?} s after the lens was uncovered, {:?}",
             stats.frames,
             started.elapsed().as_secs_f64(),
             stats.published,
+            100.0 * fresh,
             100.0 * rmse,
             100.0 * max,
             heading_rmse,
@@ -538,7 +592,12 @@ mod tests {
             reacquired_s,
             stats,
         );
-        assert!(stats.published as f64 > 0.4 * f64::from(k), "{stats:?}");
+        // The plan says the corridor is covered: the camera must agree.
+        assert!(
+            fresh >= 0.95,
+            "fresh pose on {:.1} % of the frames",
+            100.0 * fresh
+        );
         assert!(rmse <= 0.05, "RMSE {rmse} m");
         assert!(stats.handovers >= 2, "{stats:?}");
         let reacquired = reacquired_s.expect("never reacquired");

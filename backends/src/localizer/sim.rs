@@ -4,8 +4,10 @@
 //! Like a camera, it takes a frame at most every `1 / frame_rate_hz` seconds (at the
 //! first poll that falls due) and delivers it `latency_s` later; the estimate's stamp is
 //! the frame's time. A frame sees a marker when a cuboid is within the tracking range
-//! (4.25 m for the paper's 20 cm markers, scaled linearly with the marker size) and in
-//! line of sight through the ground-truth grid. The tracked cuboid is kept until another
+//! (4.25 m for the paper's 20 cm markers, scaled linearly with the marker size), in
+//! line of sight through the ground-truth grid, and one of its faces is detectable from
+//! the wearer's camera ([`Detection`]: turned towards it, large enough in the image — the
+//! model placement counts coverage with). The tracked cuboid is kept until another
 //! comes `handover_margin_m` (20 cm) closer, as in the paper.
 //!
 //! Noise: the position error is Gaussian with `position_sigma_m` per axis, truncated at
@@ -20,6 +22,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
+use waymark_maps::placement::detection::Detection;
 use waymark_maps::pose::{PoseEstimate, heading, pose2, position};
 
 use super::{Localizer, LocalizerError, LocalizerStatus};
@@ -76,6 +79,10 @@ pub struct SimLocalizerConfig {
     pub blackouts: Vec<Blackout>,
     /// Seed of the noise.
     pub seed: u64,
+    /// When the camera detects a face: the one detectability model placement and
+    /// coverage use ([`Detection`], calibrated against the detector); under a corridor
+    /// cuboid whose faces look along the corridor no pose comes.
+    pub detection: Detection,
 }
 
 impl Default for SimLocalizerConfig {
@@ -91,6 +98,7 @@ impl Default for SimLocalizerConfig {
             handover_margin_m: 0.2,
             blackouts: Vec::new(),
             seed: 1,
+            detection: Detection::default(),
         }
     }
 }
@@ -150,6 +158,9 @@ impl SimLocalizer {
         {
             return bad("noise, latency and hand-over margin must be zero or more");
         }
+        if let Err(reason) = config.detection.validate() {
+            return bad(&format!("[detection] {reason}"));
+        }
         Ok(Self {
             rng: StdRng::seed_from_u64(config.seed),
             range_m,
@@ -207,10 +218,12 @@ impl SimLocalizer {
 
     /// Picks the cuboid to measure from, with hand-over hysteresis.
     fn pick_marker(&mut self, from: nalgebra::Point2<f64>) -> Option<(u32, f64)> {
-        let nearest = self.sim.world.nearest_visible(from, self.range_m)?;
+        let det = &self.config.detection;
+        let world = &self.sim.world;
+        let nearest = world.nearest_detectable(from, self.range_m, det)?;
         let kept = self
             .tracked
-            .and_then(|id| Some((id, self.sim.world.visible_distance(from, id, self.range_m)?)));
+            .and_then(|id| Some((id, world.detectable_distance(from, id, self.range_m, det)?)));
         let chosen = match kept {
             Some(k) if nearest.1 > k.1 - self.config.handover_margin_m => k,
             _ => nearest,
@@ -370,7 +383,11 @@ mod tests {
             .collect();
         ids.dedup();
         assert!(ids.len() >= 3, "{ids:?}");
-        assert!(ids.windows(2).all(|w| w[0] < w[1]), "{ids:?}");
+        // Walking east, the wearer passes under each cuboid, whose faces turn edge-on: the
+        // pose comes from the one behind or the one ahead, whichever is nearer with a
+        // face turned towards the camera, so the ids advance with steps back.
+        assert!(ids.windows(2).all(|w| w[0].abs_diff(w[1]) <= 2), "{ids:?}");
+        assert!(ids.last() > ids.first().map(|f| f + 2).as_ref(), "{ids:?}");
     }
 
     #[test]
@@ -428,12 +445,17 @@ mod tests {
                 half_depth_m: 0.1,
                 faces: vec![Face {
                     aruco_id: 0,
-                    normal_yaw_rad: 0.0,
+                    normal_yaw_rad: std::f64::consts::PI,
                 }],
             }],
         };
+        let turned_away = {
+            let mut m = markers.clone();
+            m.cuboids[0].faces[0].normal_yaw_rad = 0.0;
+            m
+        };
         let ctx = SimContext {
-            world: Arc::new(SimWorld::new(grid, markers)),
+            world: Arc::new(SimWorld::new(grid.clone(), markers)),
             body: SharedBody::new(pose2(4.0, 2.0, 0.0), 0.0),
         };
         let mut l = SimLocalizer::new(ctx.clone(), config.clone()).unwrap();
@@ -446,20 +468,30 @@ mod tests {
         let e = l.poll(1.0).unwrap().unwrap();
         assert_eq!(e.marker_id, Some(9));
         assert_eq!(l.status(), LocalizerStatus::Tracking { marker_id: 9 });
+        // The same cuboid with its face turned away: in range, in sight, not detected.
+        let ctx = SimContext {
+            world: Arc::new(SimWorld::new(grid, turned_away)),
+            body: SharedBody::new(pose2(6.0, 2.0, 0.0), 0.0),
+        };
+        let mut l = SimLocalizer::new(ctx, config.clone()).unwrap();
+        assert_eq!(l.poll(0.0).unwrap(), None);
         // In the corridor with a range too short for any cuboid.
+        let demo = SimContext::demo();
+        let x = |id| demo.world.markers.cuboid(id).unwrap().position.x;
+        let (mid, half) = ((x(1) + x(2)) / 2.0, (x(2) - x(1)) / 2.0);
         let (mut l, _) = at(
-            pose2(3.575, 1.075, 0.0),
+            pose2(mid, 1.075, 0.0),
             SimLocalizerConfig {
-                tracking_range_m: Some(2.0),
+                tracking_range_m: Some(half - 0.1),
                 ..config.clone()
             },
         );
         assert_eq!(l.poll(0.0).unwrap(), None);
-        // The same place with the default 4.25 m sees a cuboid 2.5 m away.
-        let (mut l, _) = at(pose2(3.575, 1.075, 0.0), config.clone());
+        // The same place with the default 4.25 m sees a cuboid half the spacing away.
+        let (mut l, _) = at(pose2(mid, 1.075, 0.0), config.clone());
         let e = l.poll(0.0).unwrap().unwrap();
         assert!(matches!(e.marker_id, Some(1 | 2)));
-        assert!((e.quality - (1.0 - 0.8 * 2.5 / 4.25) as f32).abs() < 1e-6);
+        assert!((e.quality - (1.0 - 0.8 * half / 4.25) as f32).abs() < 1e-6);
     }
 
     #[test]
@@ -494,15 +526,20 @@ mod tests {
     #[test]
     fn hands_over_only_when_another_is_20_cm_closer() {
         let ctx = SimContext::demo();
+        // The hysteresis alone, with every face in range seen (the paper's model).
         let config = SimLocalizerConfig {
             latency_s: 0.0,
+            detection: Detection::paper(),
             ..SimLocalizerConfig::default()
         };
         let body = ctx.body.clone();
+        let x = |id| ctx.world.markers.cuboid(id).unwrap().position.x;
+        let mid = (x(1) + x(2)) / 2.0;
         let mut l = SimLocalizer::new(ctx, config).unwrap();
-        // Between cuboid 1 (x 1.075) and 2 (x 6.075), the midpoint is 3.575.
+        // Between cuboid 1 and 2, around their midpoint.
         let mut t = 0.0;
-        let mut id_at = |x: f64| {
+        let mut id_at = |dx: f64| {
+            let x = mid + dx;
             body.set(Body {
                 pose: pose2(x, 1.075, 0.0),
                 stamp_s: t,
@@ -511,13 +548,13 @@ mod tests {
             t += 0.1;
             e.marker_id.unwrap()
         };
-        assert_eq!(id_at(3.0), 1);
-        assert_eq!(id_at(3.6), 1);
-        assert_eq!(id_at(3.65), 1);
-        assert_eq!(id_at(3.7), 2);
-        assert_eq!(id_at(3.5), 2);
-        assert_eq!(id_at(3.49), 2);
-        assert_eq!(id_at(3.4), 1);
+        assert_eq!(id_at(-0.575), 1);
+        assert_eq!(id_at(0.025), 1);
+        assert_eq!(id_at(0.075), 1);
+        assert_eq!(id_at(0.125), 2);
+        assert_eq!(id_at(-0.075), 2);
+        assert_eq!(id_at(-0.085), 2);
+        assert_eq!(id_at(-0.175), 1);
     }
 
     #[test]

@@ -39,13 +39,24 @@
 //! destination's `position` lies in the wall (the door or fixture, 5 cm into the wall
 //! cells); its `approach` is a free point 0.4 m in front of the door plane.
 //!
-//! Markers: 14 cuboids hang at 2.5 m on the corridors' centre lines, 5 m apart, counted
-//! from the intersection. The intersection cuboid (id 5) carries four faces; the others
-//! carry two, facing along their corridor. Cuboid ids run 1 … 10 along the main corridor
-//! from west to east, then 11 … 14 along the cross corridor from south to north; face
-//! ids (DICT_4X4_50) run 0 … 29 in the same order, faces of one cuboid by increasing
-//! normal yaw (0°, 90°, 180°, 270°). Every free cell with 0.2 m clearance sees a cuboid
-//! within the 20 cm marker's 4.25 m tracking range (tested).
+//! Markers: 23 cuboids hang at 2.5 m on the corridors' centre lines: one at the
+//! intersection (id 7, four faces), and along each of the four arms, in equal steps of
+//! at most 3.75 m, from the intersection to 0.3 m short of the arm's end wall (two faces
+//! each, facing along their corridor). Cuboid ids run 1 … 15 along the main corridor from
+//! west to east, then 16 … 23 along the cross corridor from south to north; face ids
+//! (DICT_4X4_50) run 0 … 47 in the same order, faces of one cuboid by increasing normal
+//! yaw (0°, 90°, 180°, 270°).
+//!
+//! The spacing comes from the detectability model
+//! ([`waymark_maps::placement::detection`]): a wearer under a corridor cuboid stands
+//! behind both of its faces (a pocket of half a metre or more where neither is seen), so
+//! the neighbours must cover it — from right under a cuboid, a neighbour `s` away and up
+//! to 1.4 m aside (a door recess) must be within the 4.25 m range:
+//! `s ≤ √(4.25² − 1.4²) = 4.0 m`, with a quarter metre to spare; at an end wall the last
+//! cuboid's pocket would have no neighbour beyond it, so the last cuboid hangs close to
+//! the wall. (On the paper's 5 m grid every pocket is out of its neighbours' range.)
+//! Every free cell with 0.2 m clearance detects a face of a cuboid within the
+//! 20 cm marker's 4.25 m tracking range (tested).
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -53,6 +64,7 @@ use nalgebra::{Point2, Point3};
 use waymark_maps::destination::{Category, Destination};
 use waymark_maps::grid::{FREE, OCCUPIED, OccupancyGrid, UNKNOWN};
 use waymark_maps::markers::{Cuboid, Face, MarkerDb};
+use waymark_maps::placement::detection::Detection;
 use waymark_maps::pose::{Pose2, pose2};
 
 use super::world::SimWorld;
@@ -69,8 +81,10 @@ pub const RECESS_WIDTH_M: f64 = 1.0;
 pub const RECESS_DEPTH_M: f64 = 0.3;
 /// Height of the marker face centres above the floor, metres.
 pub const MARKER_HEIGHT_M: f64 = 2.5;
-/// Distance between neighbouring cuboids along a corridor, metres.
-pub const MARKER_SPACING_M: f64 = 5.0;
+/// Largest distance between neighbouring cuboids along a corridor, metres.
+pub const MARKER_SPACING_M: f64 = 3.75;
+/// The last cuboid of a corridor hangs this far short of the end wall, metres.
+const END_INSET_M: f64 = 0.3;
 /// Side of the printed markers, metres.
 pub const MARKER_LENGTH_M: f64 = 0.20;
 /// Tracking range of a [`MARKER_LENGTH_M`] marker (paper, 1920×1080), metres.
@@ -397,19 +411,32 @@ fn markers() -> MarkerDb {
     let along_y = [FRAC_PI_2, -FRAC_PI_2];
     let four = [0.0, FRAC_PI_2, PI, -FRAC_PI_2];
     let mut spots: Vec<(Point2<f64>, &[f64])> = Vec::new();
-    // Main corridor, west to east, on the grid of spacing anchored at the intersection.
-    let k_west = (CROSS_CENTRE_X_M / MARKER_SPACING_M).floor() as i32;
-    let k_east = ((MAIN_LENGTH_M - CROSS_CENTRE_X_M) / MARKER_SPACING_M).floor() as i32;
-    for k in -k_west..=k_east {
-        let x = CROSS_CENTRE_X_M + f64::from(k) * MARKER_SPACING_M;
-        let yaws: &[f64] = if k == 0 { &four } else { &along_x };
+    // Each arm from the intersection to 0.3 m short of its end wall, in equal steps of
+    // at most MARKER_SPACING_M (see the module docs): the end cuboid's blind stretch is
+    // then mostly wall, and the rest of it within range of its neighbour.
+    let steps = |length_m: f64| {
+        let reach = length_m - END_INSET_M;
+        let n = (reach / MARKER_SPACING_M - 1e-9).ceil().max(1.0) as i32;
+        (1..=n).map(move |i| reach * f64::from(i) / f64::from(n))
+    };
+    let west = steps(CROSS_CENTRE_X_M).map(|d| CROSS_CENTRE_X_M - d);
+    let east = steps(MAIN_LENGTH_M - CROSS_CENTRE_X_M).map(|d| CROSS_CENTRE_X_M + d);
+    let mut xs: Vec<f64> = west
+        .chain(std::iter::once(CROSS_CENTRE_X_M))
+        .chain(east)
+        .collect();
+    xs.sort_by(f64::total_cmp);
+    for x in xs {
+        let at_cross = (x - CROSS_CENTRE_X_M).abs() < 1e-9;
+        let yaws: &[f64] = if at_cross { &four } else { &along_x };
         spots.push((Point2::new(x, MAIN_CENTRE_Y_M), yaws));
     }
     // Cross corridor, south to north, without the intersection.
-    let k_south = ((MAIN_CENTRE_Y_M - CROSS_Y0_M) / MARKER_SPACING_M).floor() as i32;
-    let k_north = ((CROSS_Y1_M - MAIN_CENTRE_Y_M) / MARKER_SPACING_M).floor() as i32;
-    for k in (-k_south..=k_north).filter(|&k| k != 0) {
-        let y = MAIN_CENTRE_Y_M + f64::from(k) * MARKER_SPACING_M;
+    let south = steps(MAIN_CENTRE_Y_M - CROSS_Y0_M).map(|d| MAIN_CENTRE_Y_M - d);
+    let north = steps(CROSS_Y1_M - MAIN_CENTRE_Y_M).map(|d| MAIN_CENTRE_Y_M + d);
+    let mut ys: Vec<f64> = south.chain(north).collect();
+    ys.sort_by(f64::total_cmp);
+    for y in ys {
         spots.push((Point2::new(CROSS_CENTRE_X_M, y), &along_y));
     }
     let mut next_face = 0u32;
@@ -453,7 +480,8 @@ pub fn demo_building() -> SimBuilding {
 }
 
 /// A simulated site from its ground truth, markers and destinations: each destination's
-/// `nearest_marker` is filled with the nearest cuboid in sight of its approach point.
+/// `nearest_marker` is filled with the nearest cuboid with a face detectable from its
+/// approach point (else the nearest in sight).
 pub(super) fn assemble(
     grid: OccupancyGrid,
     markers: MarkerDb,
@@ -462,7 +490,8 @@ pub(super) fn assemble(
     let world = SimWorld::new(grid, markers);
     for d in &mut destinations {
         d.nearest_marker = world
-            .nearest_visible(d.goal(), TRACKING_RANGE_M)
+            .nearest_detectable(d.goal(), TRACKING_RANGE_M, &Detection::default())
+            .or_else(|| world.nearest_visible(d.goal(), TRACKING_RANGE_M))
             .map(|(id, _)| id);
     }
     let SimWorld { grid, markers } = world;
@@ -565,7 +594,7 @@ mod tests {
         let b = demo_building();
         assert_eq!(b.markers.dictionary, "DICT_4X4_50");
         assert_eq!(b.markers.marker_length_m, 0.20);
-        assert_eq!(b.markers.cuboids.len(), 14);
+        assert_eq!(b.markers.cuboids.len(), 23);
         let mut faces = HashSet::new();
         let mut cuboids = HashSet::new();
         let w = b.world();
@@ -581,10 +610,11 @@ mod tests {
                 assert!(faces.insert(f.aruco_id), "face {} twice", f.aruco_id);
             }
         }
-        assert_eq!(b.markers.cuboid(5).unwrap().faces.len(), 4);
+        assert_eq!(b.markers.cuboid(7).unwrap().faces.len(), 4);
     }
 
-    /// Every free cell with at least 0.2 m clearance sees a cuboid within 4.25 m.
+    /// Every free cell with at least 0.2 m clearance detects a face of a cuboid within
+    /// 4.25 m (the detectability model: failed at the old 5 m spacing).
     #[test]
     fn every_clear_cell_sees_a_marker_in_tracking_range() {
         let b = demo_building();
@@ -611,8 +641,9 @@ mod tests {
                 checked += 1;
                 let p = g.cell_center((x, y));
                 assert!(
-                    w.nearest_visible(p, TRACKING_RANGE_M).is_some(),
-                    "no marker in sight of ({:.2}, {:.2})",
+                    w.nearest_detectable(p, TRACKING_RANGE_M, &Detection::default())
+                        .is_some(),
+                    "no marker face detectable from ({:.2}, {:.2})",
                     p.x,
                     p.y
                 );

@@ -39,6 +39,7 @@ use opencv::core::{self, Mat, Rect, Scalar, Size};
 use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 use waymark_maps::markers::{Cuboid, Face, MarkerDb, world_from_face};
+use waymark_maps::placement::detection::{Detection, Sample as DetectionSample};
 use waymark_maps::pose::{Pose3, lift};
 use waymark_maps::survey::{RigGeometry, base_from_camera};
 
@@ -699,6 +700,19 @@ pub fn rmse(values: &[f64]) -> f64 {
     (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt()
 }
 
+/// A camera at `eye` looking at `target` with its image rows level (x right, y down, z
+/// along the view; not straight up or down).
+pub fn looking_at(eye: &Point3<f64>, target: &Point3<f64>) -> Pose3 {
+    let z = (target - eye).normalize();
+    let x = z.cross(&Vector3::z()).normalize();
+    let y = z.cross(&x);
+    let rotation = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    Pose3::from_parts(
+        nalgebra::Translation3::from(eye.coords),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
+
 /// The scene of one cell: the database (one cuboid, one face) and the camera pose.
 fn accuracy_scene(cfg: &AccuracyConfig, distance_m: f64, angle_deg: f64) -> (MarkerDb, Pose3) {
     let half_depth_m = 0.125;
@@ -717,14 +731,7 @@ fn accuracy_scene(cfg: &AccuracyConfig, distance_m: f64, angle_deg: f64) -> (Mar
     let below = cfg.camera_below_m.clamp(-distance_m, distance_m);
     let along = (distance_m * distance_m - below * below).sqrt();
     let eye = centre + Vector3::new(along, 0.0, -below);
-    let z = (centre - eye).normalize();
-    let x = z.cross(&Vector3::z()).normalize();
-    let y = z.cross(&x);
-    let rotation = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
-    let world_from_camera = Pose3::from_parts(
-        nalgebra::Translation3::from(eye),
-        nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
-    );
+    let world_from_camera = looking_at(&Point3::from(eye), &Point3::from(centre));
     let db = MarkerDb {
         id_reuse_separation_m: None,
         dictionary: cfg.dictionary.clone(),
@@ -846,6 +853,65 @@ pub fn accuracy_table(cfg: &AccuracyConfig) -> Result<Vec<AccuracyCell>, VisionE
     Ok(cells)
 }
 
+/// The detectability model's calibration poses
+/// ([`waymark_maps::placement::detection`]): the accuracy table of `cfg` rendered and
+/// detected, each cell turned into the model's geometry (incidence cosine and
+/// foreshortened side in pixels under `model`'s focal length, with the camera
+/// `cfg.camera_below_m` below the face) and the detector's rate.
+pub fn detection_samples(
+    cfg: &AccuracyConfig,
+    model: &Detection,
+) -> Result<Vec<DetectionSample>, VisionError> {
+    let cells = accuracy_table(cfg)?;
+    Ok(cells
+        .iter()
+        .map(|c| {
+            let below = cfg.camera_below_m.clamp(-c.distance_m, c.distance_m);
+            let along = (c.distance_m * c.distance_m - below * below).sqrt();
+            let cos = along * c.angle_deg.to_radians().cos() / c.distance_m;
+            DetectionSample {
+                cos_incidence: cos,
+                side_px: model.focal_length_px * cfg.marker_length_m * cos / c.distance_m,
+                detection_rate: c.detection_rate(),
+            }
+        })
+        .collect())
+}
+
+/// The poses the detectability model is fitted on and the poses it is checked on, never
+/// the same: fitted with the camera 0.75 m below the face (a 1.75 m helmet under faces
+/// at 2.5 m) at whole-ten yaws and one set of distances; checked 0.5 m and 1.0 m below, at
+/// yaws and distances in between, with other noise. `draws` frames per pose.
+pub fn detection_calibration_sets(draws: u32) -> (Vec<AccuracyConfig>, Vec<AccuracyConfig>) {
+    let base = AccuracyConfig {
+        draws,
+        ..AccuracyConfig::default()
+    };
+    let tuning = vec![AccuracyConfig {
+        distances_m: vec![
+            1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 12.0, 14.0, 16.0,
+        ],
+        angles_deg: (0..=8).map(|i| 10.0 * f64::from(i)).collect(),
+        camera_below_m: 0.75,
+        ..base.clone()
+    }];
+    let mut render = RenderConfig::default();
+    render.noise_seed = 1000;
+    render.background_seed = 7;
+    let held_out = [0.5, 1.0]
+        .into_iter()
+        .map(|below| AccuracyConfig {
+            distances_m: vec![1.25, 2.5, 3.5, 4.5, 6.5, 8.5, 11.0, 13.0, 15.0],
+            angles_deg: (0..9).map(|i| 5.0 + 10.0 * f64::from(i)).collect(),
+            camera_below_m: below,
+            aruco_id: 11,
+            render: render.clone(),
+            ..base.clone()
+        })
+        .collect();
+    (tuning, held_out)
+}
+
 /// The table as Markdown: per cell the true side in pixels, the detection rate, the
 /// translation error (cm) and the heading error (°) as mean and RMSE (heading: mean of
 /// the absolute error, and the signed mean as bias), and the RMS corner error (px).
@@ -885,6 +951,28 @@ mod tests {
 
     fn intrinsics() -> Intrinsics {
         Intrinsics::pinhole(1400.0, 1400.0, 959.5, 539.5)
+    }
+
+    /// The detectability model in use agrees with the real detector on poses its
+    /// calibration never saw (other heights, yaws, distances and noise), and never
+    /// claims a face the detector loses by more than a few poses at the boundary.
+    #[test]
+    fn detection_model_agrees_with_the_detector() {
+        use waymark_maps::placement::detection::{Detection, agreement};
+        let model = Detection::default();
+        let (_, held_out) = detection_calibration_sets(2);
+        let mut samples = Vec::new();
+        for cfg in &held_out {
+            samples.extend(detection_samples(cfg, &model).unwrap());
+        }
+        let a = agreement(&model, &samples);
+        println!("held-out agreement {a:?} ({:.1} %)", 100.0 * a.rate());
+        assert_eq!(a.samples, 2 * 9 * 9);
+        assert!(a.rate() >= 0.9, "{a:?}");
+        assert!(a.over_claims <= a.samples / 20, "{a:?}");
+        // The paper's model (every face seen) is far off: the test can tell.
+        let paper = agreement(&Detection::paper(), &samples);
+        assert!(paper.rate() < 0.85, "{paper:?}");
     }
 
     fn one_face_db(position: Point3<f64>, yaw_rad: f64, id: u32) -> MarkerDb {

@@ -954,11 +954,14 @@ mod tests {
     #[test]
     fn demo_recording_covers_the_building() {
         let (b, r) = demo();
-        // The demo building's two-face cuboids hang over the corridors' centre lines, 5 m
-        // apart: passing under one, the robot sees neither face (both beyond 65°) and
-        // the neighbours are beyond 4.25 m, a blind stretch of about 1.4 m per cuboid.
-        // About 73% of frames see a face; the lab, built for it, sees more than 95%.
-        check_recording(b, &demo_route(), r, 0.7);
+        // The demo building's two-face cuboids hang over the corridors' centre lines,
+        // 3.2–3.5 m apart (placed for the wearer's camera): passing under one, the robot
+        // sees neither face (both beyond 65°). The survey keeps the paper's protocol —
+        // the turret stays on the reference until another cuboid is 20 cm nearer, even
+        // while the reference is overhead — so it passes under a cuboid every 3.4 m:
+        // about 61 % of frames see a face (73 % at the paper's 5 m spacing, with fewer
+        // cuboids to pass under); the lab, built for it, sees more than 95 %.
+        check_recording(b, &demo_route(), r, 0.58);
     }
 
     #[test]
@@ -1034,9 +1037,9 @@ mod tests {
     #[test]
     fn templates_are_relative_to_the_first_face() {
         let b = demo_building();
-        let c = b.markers.cuboid(5).unwrap();
+        let c = b.markers.cuboid(7).unwrap();
         let t = cuboid_template(c);
-        assert_eq!(t.id, 5);
+        assert_eq!(t.id, 7);
         assert_eq!(t.faces.len(), 4);
         assert_eq!(t.faces[0].1, 0.0);
         for ((id, yaw), f) in t.faces.iter().zip(&c.faces) {

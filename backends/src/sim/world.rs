@@ -6,6 +6,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use nalgebra::Point2;
 use waymark_maps::grid::{Cell, OccupancyGrid};
 use waymark_maps::markers::MarkerDb;
+use waymark_maps::placement::detection::Detection;
 use waymark_maps::pose::{Pose2, position};
 
 /// The ground truth every sim backend reads: the true floor plan and the true markers.
@@ -44,8 +45,21 @@ impl SimWorld {
     }
 
     /// Every cuboid within `range_m` (floor distance) of `from` and in line of sight,
-    /// as `(cuboid id, distance in metres)`, nearest first (ties by id).
+    /// as `(cuboid id, distance in metres)`, nearest first (ties by id). The paper's
+    /// model: whether a face is turned towards the camera is not asked
+    /// ([`SimWorld::detectable_cuboids`] asks).
     pub fn visible_cuboids(&self, from: Point2<f64>, range_m: f64) -> Vec<(u32, f64)> {
+        self.detectable_cuboids(from, range_m, &Detection::paper())
+    }
+
+    /// Every cuboid within `range_m` of `from`, in line of sight, with a face that
+    /// `detection` says the camera at `from` detects, nearest first (ties by id).
+    pub fn detectable_cuboids(
+        &self,
+        from: Point2<f64>,
+        range_m: f64,
+        detection: &Detection,
+    ) -> Vec<(u32, f64)> {
         let mut seen: Vec<(u32, f64)> = self
             .markers
             .cuboids
@@ -53,25 +67,51 @@ impl SimWorld {
             .filter_map(|c| {
                 let at = c.floor_position();
                 let d = (at - from).norm();
-                (d <= range_m && self.line_of_sight(from, at)).then_some((c.id, d))
+                (d <= range_m
+                    && detection.sees_cuboid(from, c, self.markers.marker_length_m)
+                    && self.line_of_sight(from, at))
+                .then_some((c.id, d))
             })
             .collect();
         seen.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
         seen
     }
 
-    /// The nearest cuboid within `range_m` and in line of sight of `from`, if any.
+    /// The nearest cuboid within `range_m` and in line of sight of `from`, if any (the
+    /// paper's model, as [`SimWorld::visible_cuboids`]).
     pub fn nearest_visible(&self, from: Point2<f64>, range_m: f64) -> Option<(u32, f64)> {
         self.visible_cuboids(from, range_m).into_iter().next()
     }
 
-    /// The floor distance from `from` to a cuboid, if it is within `range_m` and in line
-    /// of sight; `None` otherwise (or if there is no such cuboid).
-    pub fn visible_distance(&self, from: Point2<f64>, cuboid_id: u32, range_m: f64) -> Option<f64> {
+    /// The nearest cuboid detectable from `from` ([`SimWorld::detectable_cuboids`]).
+    pub fn nearest_detectable(
+        &self,
+        from: Point2<f64>,
+        range_m: f64,
+        detection: &Detection,
+    ) -> Option<(u32, f64)> {
+        self.detectable_cuboids(from, range_m, detection)
+            .into_iter()
+            .next()
+    }
+
+    /// The floor distance from `from` to a cuboid, if it is within `range_m`, in line of
+    /// sight and detectable under `detection`; `None` otherwise (or if there is no such
+    /// cuboid).
+    pub fn detectable_distance(
+        &self,
+        from: Point2<f64>,
+        cuboid_id: u32,
+        range_m: f64,
+        detection: &Detection,
+    ) -> Option<f64> {
         let c = self.markers.cuboid(cuboid_id)?;
         let at = c.floor_position();
         let d = (at - from).norm();
-        (d <= range_m && self.line_of_sight(from, at)).then_some(d)
+        (d <= range_m
+            && detection.sees_cuboid(from, c, self.markers.marker_length_m)
+            && self.line_of_sight(from, at))
+        .then_some(d)
     }
 }
 
@@ -146,6 +186,32 @@ mod tests {
     use waymark_maps::markers::{Cuboid, Face};
     use waymark_maps::pose::pose2;
 
+    #[test]
+    fn detectable_needs_a_face_turned_towards_the_camera() {
+        let w = tiny();
+        // Cuboid 2 at x = 4 faces +x (yaw 0): seen from x = 4.5..4.95 (before the wall),
+        // not from behind it at x = 3.
+        let m = Detection::default();
+        assert!(
+            w.detectable_distance(Point2::new(3.0, 2.0), 2, 10.0, &m)
+                .is_none()
+        );
+        assert!(
+            w.detectable_distance(Point2::new(3.0, 2.0), 2, 10.0, &Detection::paper())
+                .is_some()
+        );
+        assert!(
+            w.detectable_distance(Point2::new(4.9, 2.0), 2, 10.0, &m)
+                .is_some()
+        );
+        // From x = 3, cuboid 1 (x = 2, facing +x) is the nearest detectable one.
+        assert_eq!(
+            w.nearest_detectable(Point2::new(3.0, 2.0), 10.0, &m)
+                .map(|s| s.0),
+            Some(1)
+        );
+    }
+
     fn tiny() -> SimWorld {
         // 10 m × 4 m, a wall at x = 5 m with no gap.
         let mut g = OccupancyGrid::new(100, 40, 0.1, [0.0, 0.0], FREE);
@@ -183,7 +249,10 @@ mod tests {
             w.nearest_visible(Point2::new(8.0, 2.0), 10.0).map(|s| s.0),
             Some(3)
         );
-        assert_eq!(w.visible_distance(Point2::new(8.0, 2.0), 2, 10.0), None);
+        assert_eq!(
+            w.detectable_distance(Point2::new(8.0, 2.0), 2, 10.0, &Detection::paper()),
+            None
+        );
     }
 
     #[test]

@@ -15,8 +15,9 @@
 //!   measurement noise and a χ² gate; re-initialised after a gap of `reinit_gap_s`, or
 //!   when `reinit_after_frames` consecutive frames are all outside the gate (a hand-over
 //!   jump that persists).
-//! * **Keeping the nearest marker in view** ([`select`]): the tracked cuboid is kept
-//!   until another comes `handover_margin_m` closer; the turret points at its face most
+//! * **Keeping the nearest marker in view** ([`select`]): of the cuboids with a face
+//!   the camera can detect from the pose ([`Detection`], the model placement uses), the
+//!   tracked one is kept until another comes `handover_margin_m` closer; the turret points at its face most
 //!   facing the wearer ([`pointing::aim`]) from the filtered pose.
 //! * **Search** ([`sweep`]): after `lost_after_s` without an accepted measurement the
 //!   status is [`TrackerStatus::Searching`], no pose is published and the turret sweeps
@@ -39,6 +40,7 @@ use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 use waymark_maps::angle;
 use waymark_maps::markers::{Cuboid, MarkerDb, world_from_face};
+use waymark_maps::placement::detection::Detection;
 use waymark_maps::pointing;
 use waymark_maps::pose::{Pose2, Pose3, PoseEstimate, heading, lift, pose2, project_to_floor};
 use waymark_maps::survey::{
@@ -93,6 +95,17 @@ pub struct TrackerConfig {
     pub sweep: SweepConfig,
     /// The map health checks.
     pub health: HealthConfig,
+    /// When the camera detects a face (the model placement counts coverage with): a
+    /// cuboid none of whose faces is detectable from the wearer's position is not kept
+    /// in view — under a corridor cuboid both faces are edge-on, and the turret turns to
+    /// the next one.
+    pub detection: Detection,
+    /// A cuboid behind the wearer (more than 90° from the heading) counts this much
+    /// farther when choosing which to keep in view, metres (default 4.25: one behind is
+    /// taken only when none ahead is in range; 0: nearest first, the paper's rule).
+    /// Walking under corridor cuboids, nearest first turns the turret round twice per
+    /// cuboid ([`select::choose_cuboid_ahead`]).
+    pub behind_penalty_m: f64,
 }
 
 impl Default for TrackerConfig {
@@ -111,8 +124,23 @@ impl Default for TrackerConfig {
             filter: FilterConfig::default(),
             sweep: SweepConfig::default(),
             health: HealthConfig::default(),
+            detection: Detection::default(),
+            behind_penalty_m: 4.25,
         }
     }
+}
+
+/// The turret counts as on its aim within this angle, radians (2°).
+const AIM_SETTLED_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+
+/// What the caller knows about a frame besides its detections.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameState {
+    /// The turret's pan and tilt at the frame, radians; `None`: unknown (taken as on the
+    /// last command).
+    pub turret: Option<(f64, f64)>,
+    /// The frame shows nothing at all (a covered or failed lens: no contrast).
+    pub blind: bool,
 }
 
 /// What the tracker is doing.
@@ -166,6 +194,8 @@ pub struct TrackerFlags {
     pub unknown_ids: usize,
     /// Observations of suspect faces, not used for localization.
     pub excluded: usize,
+    /// Observations of faces beyond the tracking range, not used for localization.
+    pub beyond_range: usize,
     /// Re-acquisitions farther than the wearer could have walked, held back until
     /// confirmed by consecutive frames.
     pub implausible_jumps: usize,
@@ -232,7 +262,8 @@ pub struct MarkerTracker {
     health: MapHealth,
     command: TurretCommand,
     /// The face the last command aimed at from a confident pose, and that pose.
-    aimed: Option<(u32, u32, Point2<f64>)>,
+    /// The face the last command aimed at: cuboid, face, from where, and the command.
+    aimed: Option<(u32, u32, Point2<f64>, TurretCommand)>,
     status: TrackerStatus,
 }
 
@@ -445,11 +476,26 @@ impl MarkerTracker {
         }
     }
 
-    /// Processes one camera frame at `frame_stamp_s` with the faces detected in it.
+    /// Processes one camera frame at `frame_stamp_s` with the faces detected in it (the
+    /// turret taken as settled on the last command, the camera as seeing).
     pub fn observe(
         &mut self,
         frame_stamp_s: f64,
         observations: &[FaceObservation],
+    ) -> TrackerOutput {
+        self.observe_frame(frame_stamp_s, observations, FrameState::default())
+    }
+
+    /// [`MarkerTracker::observe`] with what the caller knows about the frame: a face the
+    /// last command aimed at and the frame does not show counts as a miss (towards
+    /// [`Missing`]) only when the turret had reached the aim, the camera could see (a
+    /// covered lens shows nothing, which proves nothing), and the face is detectable from
+    /// the pose ([`Detection`]).
+    pub fn observe_frame(
+        &mut self,
+        frame_stamp_s: f64,
+        observations: &[FaceObservation],
+        state: FrameState,
     ) -> TrackerOutput {
         let mut flags = TrackerFlags::default();
         let filter_stamp = self.filter.as_ref().map(PoseFilter::stamp_s);
@@ -474,9 +520,16 @@ impl MarkerTracker {
         });
 
         // Missing faces: the last command aimed at a face that this frame does not show.
-        if let Some((cuboid, aruco_id, from)) = self.aimed.take() {
+        if let Some((cuboid, aruco_id, from, command)) = self.aimed.take() {
             let shown = observations.iter().any(|o| o.aruco_id == aruco_id);
+            let settled = state.turret.is_none_or(|(pan, tilt)| {
+                let tol = AIM_SETTLED_RAD;
+                angle::difference(pan, command.pan_rad).abs() <= tol
+                    && (tilt - command.tilt_rad).abs() <= tol
+            });
             if !shown
+                && settled
+                && !state.blind
                 && self
                     .health
                     .aimed_but_unseen(cuboid, aruco_id, from, frame_stamp_s)
@@ -492,6 +545,15 @@ impl MarkerTracker {
         for m in &frame {
             self.health.seen(m.cuboid, m.aruco_id);
         }
+
+        // Faces beyond the tracking range are neither used nor checked: the detector
+        // finds 20 cm faces at 13 m, with pose errors of a metre (a re-acquisition from
+        // one put the wearer 1 m off) and beyond the health check's residual limits (a
+        // sound cuboid ahead was made suspect from across the building).
+        let range_m = self.range_m;
+        let beyond = frame.iter().filter(|m| m.range_m > range_m).count();
+        flags.beyond_range += beyond;
+        frame.retain(|m| m.range_m <= range_m);
 
         // Map health: check each face against a reference that is not itself.
         let mut admitted: Vec<Measurement> = Vec::new();
@@ -596,18 +658,23 @@ impl MarkerTracker {
             let position = Point2::from(f.predicted_pose(frame_stamp_s).translation.vector);
             let health = &self.health;
             let db = &self.db;
-            // A cuboid with a suspect face is in doubt as a whole: never pointed at.
+            let detection = &self.cfg.detection;
+            // A cuboid with a suspect face is in doubt as a whole: never pointed at; nor
+            // is one whose faces the camera cannot detect from here.
             let admissible = |id: u32| {
                 !health.has_missing_face(id)
                     && db.cuboid(id).is_some_and(|c| {
                         c.faces
                             .iter()
                             .all(|fc| !health.is_excluded(id, fc.aruco_id))
+                            && detection.sees_cuboid(position, c, db.marker_length_m)
                     })
             };
-            let chosen = select::choose_cuboid(
+            let heading = heading(&f.predicted_pose(frame_stamp_s));
+            let chosen = select::choose_cuboid_ahead(
                 &self.db,
                 position,
+                (self.cfg.behind_penalty_m > 0.0).then_some((heading, self.cfg.behind_penalty_m)),
                 self.tracked,
                 self.range_m,
                 self.cfg.handover_margin_m,
@@ -643,8 +710,9 @@ impl MarkerTracker {
         self.command = match self.status {
             TrackerStatus::Tracking { cuboid } | TrackerStatus::Coasting { cuboid, .. } => {
                 self.search = None;
-                self.aimed = self.confident_aim(cuboid, frame_stamp_s);
-                self.aim_at(cuboid, frame_stamp_s).unwrap_or(self.command)
+                let command = self.aim_at(cuboid, frame_stamp_s).unwrap_or(self.command);
+                self.aimed = self.confident_aim(cuboid, frame_stamp_s, command);
+                command
             }
             TrackerStatus::Searching { since_s } => {
                 if self.search.is_none() {
@@ -723,7 +791,12 @@ impl MarkerTracker {
 
     /// The face `aim_at` points at and the position it is aimed from, if the pose is
     /// confident enough to expect to see it.
-    fn confident_aim(&self, cuboid: u32, stamp_s: f64) -> Option<(u32, u32, Point2<f64>)> {
+    fn confident_aim(
+        &self,
+        cuboid: u32,
+        stamp_s: f64,
+        command: TurretCommand,
+    ) -> Option<(u32, u32, Point2<f64>, TurretCommand)> {
         let f = self.filter.as_ref()?;
         if f.predicted_position_sigma_m(stamp_s) >= self.cfg.health.reference_sigma_m {
             return None;
@@ -731,7 +804,19 @@ impl MarkerTracker {
         let pose = f.predicted_pose(stamp_s);
         let (c, face) = pointing::face_to_track(&self.db, &pose, cuboid)?;
         let from = Point2::from(pose.translation.vector);
-        ((c.floor_position() - from).norm() <= self.range_m).then_some((c.id, face.aruco_id, from))
+        let centre = Point3::from(world_from_face(c, face).translation.vector);
+        let detectable = self.cfg.detection.sees_face(
+            from,
+            centre,
+            face.normal_yaw_rad,
+            self.db.marker_length_m,
+        );
+        ((c.floor_position() - from).norm() <= self.range_m && detectable).then_some((
+            c.id,
+            face.aruco_id,
+            from,
+            command,
+        ))
     }
 
     /// The command that points at `cuboid`'s face most facing the predicted pose.

@@ -19,20 +19,60 @@ pub fn choose_cuboid(
     margin_m: f64,
     admissible: impl Fn(u32) -> bool,
 ) -> Option<(u32, f64)> {
+    choose_cuboid_ahead(db, position, None, tracked, range_m, margin_m, admissible)
+}
+
+/// A cuboid counts as ahead only when it is at least this far ahead along the heading,
+/// metres: one nearly overhead is about to turn both faces away, and the turret hands
+/// over while it still sees it, with a small tilt to the next (a hand-over right under
+/// a cuboid swings the tilt by 60° and loses three frames).
+pub const AHEAD_MIN_M: f64 = 1.0;
+
+/// [`choose_cuboid`] that prefers the cuboids ahead: with `ahead = Some((heading,
+/// penalty_m))`, a cuboid less than [`AHEAD_MIN_M`] ahead along `heading` (behind, or
+/// nearly overhead) counts `penalty_m` farther in the comparison (not in the range
+/// test). The returned distance is the true one.
+///
+/// Why: a wearer walks under corridor cuboids; right under one, both of its faces turn
+/// away and the tracker must hand over. With nearest-first, it hands over to the cuboid
+/// behind as soon as its face turns back, then to the one ahead at the midpoint — a
+/// half-turn of the turret each time, a third of a second without a frame. Preferring
+/// what lies ahead hands over once per cuboid, to where the wearer is going.
+pub fn choose_cuboid_ahead(
+    db: &MarkerDb,
+    position: Point2<f64>,
+    ahead: Option<(f64, f64)>,
+    tracked: Option<u32>,
+    range_m: f64,
+    margin_m: f64,
+    admissible: impl Fn(u32) -> bool,
+) -> Option<(u32, f64)> {
+    let penalty = |at: Point2<f64>| match ahead {
+        Some((heading, penalty_m)) => {
+            let v = at - position;
+            let behind = v.x * heading.cos() + v.y * heading.sin() < AHEAD_MIN_M;
+            if behind { penalty_m } else { 0.0 }
+        }
+        None => 0.0,
+    };
     let candidates = db
         .cuboids
         .iter()
         .filter(|c| admissible(c.id))
-        .map(|c| (c.id, (c.floor_position() - position).norm()))
-        .filter(|(_, d)| *d <= range_m);
+        .map(|c| {
+            let d = (c.floor_position() - position).norm();
+            (c.id, d, d + penalty(c.floor_position()))
+        })
+        .filter(|(_, d, _)| *d <= range_m);
     let nearest = candidates
         .clone()
-        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))?;
-    let kept = tracked.and_then(|id| candidates.clone().find(|(c, _)| *c == id));
-    Some(match kept {
-        Some(k) if nearest.1 > k.1 - margin_m => k,
+        .min_by(|a, b| a.2.total_cmp(&b.2).then(a.0.cmp(&b.0)))?;
+    let kept = tracked.and_then(|id| candidates.clone().find(|(c, _, _)| *c == id));
+    let (id, d, _) = match kept {
+        Some(k) if nearest.2 > k.2 - margin_m => k,
         _ => nearest,
-    })
+    };
+    Some((id, d))
 }
 
 #[cfg(test)]
@@ -70,5 +110,45 @@ mod tests {
         let only_2 = choose_cuboid(&db, Point2::new(0.0, 0.0), Some(1), 10.0, 0.2, |c| c == 2);
         assert_eq!(only_2.map(|c| c.0), Some(2));
         assert!(choose_cuboid(&db, Point2::new(20.0, 0.0), None, 5.0, 0.2, |_| true).is_none());
+    }
+
+    #[test]
+    fn ahead_wins_over_a_nearer_cuboid_behind() {
+        let db = MarkerDb {
+            dictionary: String::new(),
+            marker_length_m: 0.2,
+            cuboids: [(1, 0.0), (2, 3.5)]
+                .into_iter()
+                .map(|(id, x)| Cuboid {
+                    id,
+                    position: Point3::new(x, 0.0, 2.5),
+                    half_depth_m: 0.1,
+                    faces: Vec::new(),
+                })
+                .collect(),
+            id_reuse_separation_m: None,
+        };
+        let east = Some((0.0, 4.25));
+        let west = Some((std::f64::consts::PI, 4.25));
+        let at = |x: f64, ahead, tracked| {
+            choose_cuboid_ahead(&db, Point2::new(x, 0.0), ahead, tracked, 4.25, 0.2, |_| {
+                true
+            })
+            .map(|c| c.0)
+        };
+        // Just past cuboid 1 walking east: 2 (ahead, 3 m) over 1 (behind, 0.5 m).
+        assert_eq!(at(0.5, east, Some(2)), Some(2));
+        // Nearly under 1 walking east: already 2.
+        assert_eq!(at(-0.5, east, Some(1)), Some(2));
+        assert_eq!(at(-1.5, east, Some(1)), Some(1));
+        assert_eq!(at(0.5, east, None), Some(2));
+        assert_eq!(at(0.5, None, Some(2)), Some(1));
+        // Walking west there, 1 is ahead.
+        assert_eq!(at(0.5, west, Some(2)), Some(1));
+        // Nothing ahead in range: the one behind.
+        assert_eq!(at(3.8, east, None), Some(2));
+        // The distance returned is the true one.
+        let d = choose_cuboid_ahead(&db, Point2::new(0.5, 0.0), west, None, 4.25, 0.2, |_| true);
+        assert!((d.unwrap().1 - 0.5).abs() < 1e-12);
     }
 }

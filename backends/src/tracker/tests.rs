@@ -12,6 +12,18 @@ use waymark_maps::markers::Face;
 use waymark_maps::pose::{position, turret_from_camera};
 use waymark_maps::survey::floor_pose_observed;
 
+/// The paper's rules, which these synthetic walks were written for: nearest cuboid
+/// first, every face in range seen. The rendered corridor walk
+/// (`localizer::aruco::tests`) runs the defaults: faces turned towards the camera,
+/// cuboids ahead preferred.
+fn paper_rules() -> TrackerConfig {
+    TrackerConfig {
+        behind_penalty_m: 0.0,
+        detection: waymark_maps::placement::detection::Detection::paper(),
+        ..TrackerConfig::default()
+    }
+}
+
 const FPS: f64 = 15.0;
 
 fn cuboid(id: u32, x: f64, y: f64) -> Cuboid {
@@ -258,7 +270,7 @@ struct Table {
 fn compare(seed: u64, outlier_rate: f64) -> Table {
     let db = corridor();
     let camera = Camera::new(db.clone(), helmet());
-    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
     let mut noise = Noise::new(seed, outlier_rate);
     let frames = run(
         &mut tracker,
@@ -337,7 +349,7 @@ fn a_gross_outlier_is_rejected() {
     let db = db_of(vec![cuboid(1, 3.0, 1.0)]);
     let rig = helmet();
     let camera = Camera::new(db.clone(), rig);
-    let mut tracker = MarkerTracker::new(db, rig, TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, rig, paper_rules());
     let still = |_| pose2(0.5, 0.0, 0.0);
     run(
         &mut tracker,
@@ -374,7 +386,7 @@ fn hand_over_with_hysteresis_walking_past_three_cuboids() {
         cuboid(3, 10.0, 1.2),
     ]);
     let camera = Camera::new(db.clone(), helmet());
-    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
     let walk = |t: f64| pose2(0.5 + 0.8 * t, 0.0, 0.0);
     let frames = run(
         &mut tracker,
@@ -415,7 +427,7 @@ fn hand_over_with_hysteresis_walking_past_three_cuboids() {
 fn search_after_loss_publishes_nothing_and_reacquires() {
     let db = corridor();
     let camera = Camera::new(db.clone(), helmet());
-    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
     let blind = |t: f64| (3.0..6.0).contains(&t);
     let frames = run(
         &mut tracker,
@@ -476,7 +488,7 @@ fn no_pose_from_stale_observations_and_latest_expires() {
     let db = db_of(vec![cuboid(1, 3.0, 1.0)]);
     let rig = helmet();
     let camera = Camera::new(db.clone(), rig);
-    let mut tracker = MarkerTracker::new(db, rig, TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, rig, paper_rules());
     run(
         &mut tracker,
         &camera,
@@ -516,7 +528,7 @@ fn a_moved_cuboid_is_flagged_excluded_and_can_be_accepted() {
     let mut physical = db.clone();
     physical.cuboids[1].position.x += 0.5;
     let camera = Camera::new(physical, helmet());
-    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
     let walk = |t: f64| pose2(0.5 + 0.8 * t, 0.0, 0.0);
     let frames = run(
         &mut tracker,
@@ -580,7 +592,7 @@ fn a_swapped_pair_of_ids_is_flagged_and_localization_stays_right() {
     physical.cuboids[0].faces[0].aruco_id = 20;
     physical.cuboids[1].faces[0].aruco_id = 10;
     let camera = Camera::new(physical, helmet());
-    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
     // Start near cuboid 3 facing back, so the filter is confident before it sees them.
     let walk = |t: f64| pose2(9.5 - 0.8 * t, 0.0, std::f64::consts::PI);
     let frames = run(
@@ -623,7 +635,7 @@ fn a_missing_cuboid_is_reported_and_skipped() {
     let mut physical = db.clone();
     physical.cuboids.remove(1);
     let camera = Camera::new(physical, helmet());
-    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
     let walk = |t: f64| pose2(0.5 + 0.4 * t, 0.0, 0.0);
     let frames = run(
         &mut tracker,
@@ -674,7 +686,7 @@ fn a_missing_cuboid_is_reported_and_skipped() {
 
 #[test]
 fn quality_falls_with_distance_and_covariance() {
-    let t = MarkerTracker::new(corridor(), helmet(), TrackerConfig::default());
+    let t = MarkerTracker::new(corridor(), helmet(), paper_rules());
     let q = |range_m, sigma_m| t.quality(range_m, sigma_m);
     assert!(q(0.5, 0.03) > q(2.0, 0.03) && q(2.0, 0.03) > q(4.0, 0.03));
     assert!(q(2.0, 0.02) > q(2.0, 0.1) && q(2.0, 0.1) > q(2.0, 0.3));
@@ -688,7 +700,7 @@ fn quality_falls_with_distance_and_covariance() {
 fn an_implausible_reacquisition_is_held_back_until_confirmed() {
     let db = corridor();
     let camera = Camera::new(db.clone(), helmet());
-    let mut tracker = MarkerTracker::new(db.clone(), helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db.clone(), helmet(), paper_rules());
     let frames = run(
         &mut tracker,
         &camera,
@@ -738,7 +750,7 @@ fn an_implausible_reacquisition_is_held_back_until_confirmed() {
         .expect("no pose from the true faces");
     assert!(err_m(&p.world_from_base, &truth) < 0.05);
     // A relocation: three agreeing far frames in a row.
-    let mut tracker = MarkerTracker::new(db.clone(), helmet(), TrackerConfig::default());
+    let mut tracker = MarkerTracker::new(db.clone(), helmet(), paper_rules());
     run(
         &mut tracker,
         &camera,

@@ -17,10 +17,11 @@ use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use super::coverage::{covers_reference, line_of_sight};
+use super::detection::Detection;
 use crate::destination::Destination;
 use crate::graph::PathGraph;
 use crate::grid::{Cell, OccupancyGrid};
-use crate::markers::MarkerDb;
+use crate::markers::{Cuboid, MarkerDb};
 
 /// Whether a marker standing in cell `marker` covers cell `target`: the coverage model's
 /// definition ([`covers_reference`]); an infinite range checks the line of sight only.
@@ -36,14 +37,24 @@ pub(crate) fn covers(grid: &OccupancyGrid, marker: Cell, target: Cell, range_m: 
 pub(crate) struct MarkerSites {
     /// `(cuboid id, floor position, grid cell)`; the cell is `None` off the grid.
     sites: Vec<(u32, Point2<f64>, Option<Cell>)>,
+    /// The cuboids, in the order of `sites` (empty: no detectability check).
+    cuboids: Vec<Cuboid>,
+    detection: Detection,
+    marker_length_m: f64,
     buckets: HashMap<(i64, i64), Vec<usize>>,
     bucket_m: f64,
     range_m: f64,
 }
 
 impl MarkerSites {
-    /// The sites of the cuboids of a marker database, for coverage within `range_m`.
-    pub(crate) fn new(grid: &OccupancyGrid, markers: &MarkerDb, range_m: f64) -> Self {
+    /// The sites of the cuboids of a marker database, for coverage within `range_m`
+    /// where `detection` says a face is detectable.
+    pub(crate) fn new(
+        grid: &OccupancyGrid,
+        markers: &MarkerDb,
+        range_m: f64,
+        detection: &Detection,
+    ) -> Self {
         let sites: Vec<_> = markers
             .cuboids
             .iter()
@@ -52,7 +63,23 @@ impl MarkerSites {
                 (c.id, p, grid.cell_at(p))
             })
             .collect();
-        Self::from_sites(sites, range_m)
+        let mut s = Self::from_sites(sites, range_m);
+        s.cuboids = markers.cuboids.clone();
+        s.detection = *detection;
+        s.marker_length_m = markers.marker_length_m;
+        s
+    }
+
+    /// Whether site `i` covers the target cell: in range and in sight
+    /// ([`covers`]), and a face detectable from the target's centre.
+    fn site_covers(&self, grid: &OccupancyGrid, i: usize, target: Cell) -> bool {
+        self.sites[i]
+            .2
+            .is_some_and(|cell| covers(grid, cell, target, self.range_m))
+            && self.cuboids.get(i).is_none_or(|c| {
+                self.detection
+                    .sees_cuboid(grid.cell_center(target), c, self.marker_length_m)
+            })
     }
 
     pub(crate) fn from_sites(sites: Vec<(u32, Point2<f64>, Option<Cell>)>, range_m: f64) -> Self {
@@ -69,6 +96,9 @@ impl MarkerSites {
         }
         Self {
             sites,
+            cuboids: Vec::new(),
+            detection: Detection::paper(),
+            marker_length_m: 0.0,
             buckets,
             bucket_m,
             range_m,
@@ -89,11 +119,7 @@ impl MarkerSites {
             return Vec::new();
         };
         let mut near = self.within_range(p);
-        near.retain(|&(i, _)| {
-            self.sites[i]
-                .2
-                .is_some_and(|cell| covers(grid, cell, target, self.range_m))
-        });
+        near.retain(|&(i, _)| self.site_covers(grid, i, target));
         near.into_iter()
             .map(|(i, d)| (self.sites[i].0, d))
             .collect()
@@ -106,11 +132,10 @@ impl MarkerSites {
         p: Point2<f64>,
     ) -> Option<(u32, f64)> {
         let target = grid.cell_at(p)?;
-        self.within_range(p).into_iter().find_map(|(i, d)| {
-            let (id, _, cell) = self.sites[i];
-            cell.filter(|&c| covers(grid, c, target, self.range_m))
-                .map(|_| (id, d))
-        })
+        self.within_range(p)
+            .into_iter()
+            .find(|&(i, _)| self.site_covers(grid, i, target))
+            .map(|(i, d)| (self.sites[i].0, d))
     }
 
     /// Site indices within range of `p` (cell-centre distance, so compared with a cell of
@@ -198,14 +223,16 @@ impl Association {
 }
 
 /// Associates every path point (edge polyline points and nodes) with the nearest marker
-/// that covers it within `range_m` (see the module docs).
+/// that covers it within `range_m`, where `detection` says one of its faces is detectable
+/// (see the module docs).
 pub fn associate(
     grid: &OccupancyGrid,
     graph: &PathGraph,
     markers: &MarkerDb,
     range_m: f64,
+    detection: &Detection,
 ) -> Association {
-    let sites = MarkerSites::new(grid, markers, range_m);
+    let sites = MarkerSites::new(grid, markers, range_m, detection);
     let mut uncovered = Vec::new();
     let mut seen_uncovered = std::collections::HashSet::new();
     let mut assign = |p: Point2<f64>, uncovered: &mut Vec<Point2<f64>>| {
@@ -271,9 +298,10 @@ pub fn associate_destinations(
     grid: &OccupancyGrid,
     markers: &MarkerDb,
     range_m: f64,
+    detection: &Detection,
     destinations: &mut [Destination],
 ) -> Vec<DestinationMarker> {
-    let sites = MarkerSites::new(grid, markers, range_m);
+    let sites = MarkerSites::new(grid, markers, range_m, detection);
     destinations
         .iter_mut()
         .map(|d| {
@@ -384,7 +412,7 @@ mod tests {
         // Markers 7 at x = 2.05 m and 3 at x = 6.25 m, 4.25 m range: points between are
         // seen by both and take the nearer one.
         let m = db(&[(7, 2.05, 1.05), (3, 6.25, 1.05)]);
-        let a = associate(&g, &graph, &m, 4.25);
+        let a = associate(&g, &graph, &m, 4.25, &Detection::paper());
         let pts = &graph.edges[0].polyline;
         for (p, id) in pts.iter().zip(&a.edge_points[0]) {
             let d7 = (p.x - 2.05).abs();
@@ -418,7 +446,7 @@ mod tests {
         }
         let m = db(&[(1, 3.55, 1.05), (2, 7.55, 1.05)]);
         let graph = line_graph(1.05, 4.45, 5.05, 0.6);
-        let a = associate(&g, &graph, &m, 4.25);
+        let a = associate(&g, &graph, &m, 4.25, &Detection::paper());
         assert_eq!(a.edge_points[0], vec![Some(2), Some(2)]);
     }
 
@@ -443,7 +471,7 @@ mod tests {
         // a: marker 1 is 0.9 m away behind the wall, marker 2 in sight but 5.1 m away
         // (out of range); b: covered by 2; c: covered by 1.
         let mut ds = vec![dest("a", 4.45), dest("b", 8.05), dest("c", 2.05)];
-        let r = associate_destinations(&g, &m, 4.25, &mut ds);
+        let r = associate_destinations(&g, &m, 4.25, &Detection::paper(), &mut ds);
         assert_eq!(ds[0].nearest_marker, Some(2));
         assert_eq!(r[0].how, MarkerMatch::InSight);
         assert_eq!(ds[1].nearest_marker, Some(2));
@@ -452,10 +480,11 @@ mod tests {
         assert_eq!(r[2].how, MarkerMatch::Covering);
         // With only marker 2, "c" (behind the wall) falls back to the nearest on the plan.
         let m2 = db(&[(2, 9.55, 1.05)]);
-        let r = associate_destinations(&g, &m2, 4.25, &mut ds);
+        let r = associate_destinations(&g, &m2, 4.25, &Detection::paper(), &mut ds);
         assert_eq!(r[2].how, MarkerMatch::Nearest);
         assert_eq!(ds[2].nearest_marker, Some(2));
-        let r = associate_destinations(&g, &MarkerDb::default(), 4.25, &mut ds);
+        let r =
+            associate_destinations(&g, &MarkerDb::default(), 4.25, &Detection::paper(), &mut ds);
         assert_eq!(r[0].how, MarkerMatch::None);
         assert_eq!(ds[0].nearest_marker, None);
     }
@@ -464,7 +493,13 @@ mod tests {
     fn association_round_trips_as_json() {
         let g = corridor();
         let graph = line_graph(1.05, 0.55, 11.55, 0.5);
-        let a = associate(&g, &graph, &db(&[(0, 2.05, 1.05)]), 4.25);
+        let a = associate(
+            &g,
+            &graph,
+            &db(&[(0, 2.05, 1.05)]),
+            4.25,
+            &Detection::paper(),
+        );
         let text = serde_json::to_string(&a).unwrap_or_default();
         let back: Association = serde_json::from_str(&text).unwrap_or_default();
         assert_eq!(back, a);

@@ -2,8 +2,8 @@
 //!
 //! Each edge's polyline is resampled at about the grid's cell spacing
 //! ([`AuditConfig::sample_spacing_m`]). A marker's **run** on an edge is a stretch of
-//! consecutive samples it covers (in range and in line of sight, the coverage model of
-//! [`super`]). A walker following the edge is tracked without interruption when the runs
+//! consecutive samples it covers (in range, in line of sight, and with a face the camera
+//! detects there: the coverage model of [`super`]). A walker following the edge is tracked without interruption when the runs
 //! can be chained from the first sample to the last, each next run overlapping the one
 //! before by at least [`AuditConfig::handover_margin_m`] along the edge: the turret needs
 //! that stretch, seeing both markers, to hand over. Where the chain breaks the audit
@@ -23,6 +23,8 @@ use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
 use super::association::{MarkerSites, covers};
+use super::detection::Detection;
+use super::faces::{FaceConfig, face_layout};
 use crate::edt::ClearanceMap;
 use crate::graph::PathGraph;
 use crate::grid::{Cell, OccupancyGrid};
@@ -47,6 +49,9 @@ pub struct AuditConfig {
     pub search_spacing_m: f64,
     /// At most this many candidates are tried per gap.
     pub max_tries: usize,
+    /// When a face is detectable ([`super::detection`]); a suggested marker's faces are
+    /// laid out as [`super::faces::face_layout`] would.
+    pub detection: Detection,
 }
 
 impl Default for AuditConfig {
@@ -59,6 +64,7 @@ impl Default for AuditConfig {
             search_radius_m: 3.0,
             search_spacing_m: 0.1,
             max_tries: 256,
+            detection: Detection::default(),
         }
     }
 }
@@ -320,17 +326,55 @@ impl EdgeAudit {
     }
 
     /// The runs of a marker standing in `cell` over this edge's samples.
-    fn runs_from(&self, grid: &OccupancyGrid, cell: Cell, range_m: f64, id: u32) -> Vec<Run> {
+    fn runs_from(&self, grid: &OccupancyGrid, marker: &Suggested<'_>, id: u32) -> Vec<Run> {
         let covering: Vec<Vec<u32>> = self
             .samples
             .points
             .iter()
             .map(|&p| match grid.cell_at(p) {
-                Some(t) if covers(grid, cell, t, range_m) => vec![id],
+                Some(t) if marker.covers(grid, t) => vec![id],
                 _ => Vec::new(),
             })
             .collect();
         runs_of(&covering)
+    }
+}
+
+/// A suggested marker: a cuboid in `cell` with the faces [`face_layout`] gives it there.
+struct Suggested<'c> {
+    cell: Cell,
+    yaws: Vec<f64>,
+    faces: FaceConfig,
+    cfg: &'c AuditConfig,
+}
+
+impl<'c> Suggested<'c> {
+    fn new(grid: &OccupancyGrid, cell: Cell, cfg: &'c AuditConfig, marker_length_m: f64) -> Self {
+        let faces = FaceConfig::for_placement(cfg.range_m, marker_length_m);
+        let yaws = if cfg.detection.enabled {
+            face_layout(grid, grid.cell_center(cell), &faces).normal_yaws()
+        } else {
+            Vec::new()
+        };
+        Self {
+            cell,
+            yaws,
+            faces,
+            cfg,
+        }
+    }
+
+    /// In range, in sight, and a face detectable from the centre of `target`.
+    fn covers(&self, grid: &OccupancyGrid, target: Cell) -> bool {
+        covers(grid, self.cell, target, self.cfg.range_m)
+            && self.cfg.detection.sees_layout(
+                grid.cell_center(target),
+                grid.cell_center(self.cell),
+                &self.yaws,
+                self.faces.hanging_height_m,
+                self.faces.half_depth_m,
+                self.faces.marker_length_m,
+            )
     }
 }
 
@@ -344,7 +388,7 @@ pub fn audit(
     markers: &MarkerDb,
     cfg: &AuditConfig,
 ) -> AuditReport {
-    let sites = MarkerSites::new(grid, markers, cfg.range_m);
+    let sites = MarkerSites::new(grid, markers, cfg.range_m, &cfg.detection);
     let spacing = cfg
         .sample_spacing_m
         .filter(|s| s.is_finite() && *s > 0.0)
@@ -411,7 +455,16 @@ pub fn audit(
                 kind,
                 before: br.before,
                 after: br.after,
-                suggestion: suggest(grid, clearance, &ea, &br, at, cfg, unused_id),
+                suggestion: suggest(
+                    grid,
+                    clearance,
+                    &ea,
+                    &br,
+                    at,
+                    cfg,
+                    unused_id,
+                    markers.marker_length_m,
+                ),
             });
         }
     }
@@ -419,6 +472,7 @@ pub fn audit(
 }
 
 /// A lattice point near `at` whose marker closes the break.
+#[allow(clippy::too_many_arguments)]
 fn suggest(
     grid: &OccupancyGrid,
     clearance: &ClearanceMap,
@@ -427,6 +481,7 @@ fn suggest(
     at: Point2<f64>,
     cfg: &AuditConfig,
     id: u32,
+    marker_length_m: f64,
 ) -> Option<Point2<f64>> {
     let target = grid.cell_at(at)?;
     let res = grid.resolution;
@@ -446,7 +501,7 @@ fn suggest(
                 if d <= cfg.search_radius_m
                     && grid.is_free(cell)
                     && c >= cfg.candidate_clearance_m
-                    && covers(grid, cell, target, cfg.range_m)
+                    && Suggested::new(grid, cell, cfg, marker_length_m).covers(grid, target)
                 {
                     cands.push(((d / 0.5).floor() as i64, c, d, cell));
                 }
@@ -466,7 +521,7 @@ fn suggest(
         .take(cfg.max_tries)
         .find_map(|(_, _, _, cell)| {
             let mut runs = ea.runs.clone();
-            runs.extend(ea.runs_from(grid, cell, cfg.range_m, id));
+            runs.extend(ea.runs_from(grid, &Suggested::new(grid, cell, cfg, marker_length_m), id));
             runs.sort_by_key(|r| (r.a, r.b, r.id));
             let still = breaks(ea.samples.points.len(), &runs, ea.k)
                 .iter()
@@ -538,10 +593,52 @@ mod tests {
         }
     }
 
+    /// The paper's model: these geometric cases are about range and sight.
+    fn paper() -> AuditConfig {
+        AuditConfig {
+            detection: Detection::paper(),
+            ..AuditConfig::default()
+        }
+    }
+
+    #[test]
+    fn the_camera_model_finds_the_blind_stretch_under_a_corridor_cuboid() {
+        // Two-face cuboids looking along the corridor: range and sight say the 12 m are
+        // covered with a long overlap; the camera sees neither face right under each.
+        let (g, graph) = corridor();
+        let cm = clearance_map(&g);
+        let mut markers = db(&[2.55, 9.55]);
+        for c in &mut markers.cuboids {
+            c.faces = vec![
+                Face {
+                    aruco_id: 2 * c.id,
+                    normal_yaw_rad: 0.0,
+                },
+                Face {
+                    aruco_id: 2 * c.id + 1,
+                    normal_yaw_rad: std::f64::consts::PI,
+                },
+            ];
+        }
+        assert!(audit(&g, &cm, &graph, &markers, &paper()).passed());
+        let r = audit(&g, &cm, &graph, &markers, &AuditConfig::default());
+        let under = |x: f64| {
+            r.failures
+                .iter()
+                .any(|f| f.kind == GapKind::Uncovered && (f.at.x - x).abs() < 0.8)
+        };
+        assert!(under(2.55) && under(9.55), "{:?}", r.failures);
+        // Each gap gets a suggestion, away from the blind cuboid.
+        for f in &r.failures {
+            let s = f.suggestion.expect("a suggestion");
+            assert!((s - f.at).norm() > 0.3, "{f:?}");
+        }
+    }
+
     fn run_audit(xs: &[f64]) -> AuditReport {
         let (g, graph) = corridor();
         let cm = clearance_map(&g);
-        audit(&g, &cm, &graph, &db(xs), &AuditConfig::default())
+        audit(&g, &cm, &graph, &db(xs), &paper())
     }
 
     #[test]
@@ -580,7 +677,7 @@ mod tests {
         let cm = clearance_map(&g);
         let cfg = AuditConfig {
             handover_margin_m: 2.0,
-            ..AuditConfig::default()
+            ..paper()
         };
         assert!(!audit(&g, &cm, &graph, &db(&[2.55, 9.55]), &cfg).passed());
     }
@@ -626,8 +723,8 @@ mod tests {
         assert!(!graph.edges.is_empty() && pts.len() > 10, "{}", pts.len());
         let db = marker_db(&grid, &pts, &FaceConfig::default()).unwrap_or_default();
         assert_eq!(db.cuboids.len(), pts.len());
-        let a = associate(&grid, &graph, &db, 4.25);
-        let r = audit(&grid, &cm, &graph, &db, &AuditConfig::default());
+        let a = associate(&grid, &graph, &db, 4.25, &Detection::paper());
+        let r = audit(&grid, &cm, &graph, &db, &paper());
         assert_eq!(r.checked_edges, graph.edges.len());
         assert!(
             r.checked_points > graph.edges.len() * 5,

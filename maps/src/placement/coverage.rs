@@ -11,6 +11,10 @@
 //!    the centre of `t` meets is free ([`is_free_value`]: occupancy `0..=FREE_MAX`);
 //!    occupied, uncertain and unknown cells block, and so does the outside of the grid.
 //!    Both end cells are included.
+//! 3. when [`PlacementConfig::detection`] is enabled (the default), the wearer's camera
+//!    standing at the target's centre detects one of the faces the cuboid would carry
+//!    there ([`super::detection`]; the layout from [`face_layout`]): the face turned
+//!    towards the camera and large enough in the image. The paper's model stops at 2.
 //!
 //! A segment between two cell centres never runs *along* a grid line (its end points sit
 //! on half-integer coordinates), so the closed squares it meets are the cells whose
@@ -50,6 +54,8 @@
 use nalgebra::Point2;
 use thiserror::Error;
 
+use super::detection::Detection;
+use super::faces::{FaceConfig, face_layout};
 use super::{Candidate, PlacementConfig};
 use crate::edt::ClearanceMap;
 use crate::grid::{Cell, OccupancyGrid, is_free_value};
@@ -642,6 +648,85 @@ pub fn candidate_at(
     })
 }
 
+/// The detectability model over a candidate's disk ([`super::detection`]): per face
+/// layout, which offsets of the disk see one of the faces. Layouts come from the grid
+/// ([`faces::face_layout`] with [`FaceConfig::for_placement`]), so a candidate covers only
+/// where the faces it would carry are detectable. Eye and cuboid stand at cell centres,
+/// as in the rest of the coverage model. There are few distinct layouts (two kinds times
+/// [`FaceConfig::axes`] axes), so the masks are computed once each.
+struct FaceMasks {
+    faces: FaceConfig,
+    detection: Detection,
+    radius: i64,
+    resolution: f64,
+    masks: Vec<(Vec<u64>, DiskMask)>,
+}
+
+/// Which offsets of a disk of radius `radius` cells see a layout.
+struct DiskMask {
+    radius: i64,
+    seen: Vec<bool>,
+}
+
+impl DiskMask {
+    /// Whether the eye in cell `target` (linear index) sees the cuboid in cell `at`.
+    fn sees(&self, at: Cell, target: u32, width: usize) -> bool {
+        let (x, y) = (target as usize % width, target as usize / width);
+        let dx = x as i64 - at.0 as i64;
+        let dy = y as i64 - at.1 as i64;
+        let side = 2 * self.radius + 1;
+        if dx.abs() > self.radius || dy.abs() > self.radius {
+            return false;
+        }
+        self.seen[((dy + self.radius) * side + dx + self.radius) as usize]
+    }
+}
+
+impl FaceMasks {
+    fn new(grid: &OccupancyGrid, cfg: &PlacementConfig, r2: i64) -> Self {
+        Self {
+            faces: FaceConfig::for_placement(cfg.range_m, cfg.marker_length_m()),
+            detection: cfg.detection,
+            radius: (r2 as f64).sqrt().ceil() as i64,
+            resolution: grid.resolution,
+            masks: Vec::new(),
+        }
+    }
+
+    fn mask_at(&mut self, grid: &OccupancyGrid, at: Point2<f64>) -> &DiskMask {
+        let yaws = face_layout(grid, at, &self.faces).normal_yaws();
+        let key: Vec<u64> = yaws.iter().map(|y| y.to_bits()).collect();
+        let i = match self.masks.iter().position(|(k, _)| *k == key) {
+            Some(i) => i,
+            None => {
+                let r = self.radius;
+                let side = 2 * r + 1;
+                let mut seen = vec![false; (side * side) as usize];
+                let origin = Point2::origin();
+                // Grid offsets to world directions: the grid may be turned (ROS origin yaw).
+                let (sin, cos) = grid.origin[2].sin_cos();
+                for dy in -r..=r {
+                    for dx in -r..=r {
+                        let (gx, gy) = (dx as f64 * self.resolution, dy as f64 * self.resolution);
+                        let eye = Point2::new(cos * gx - sin * gy, sin * gx + cos * gy);
+                        seen[((dy + r) * side + dx + r) as usize] = self.detection.sees_layout(
+                            eye,
+                            origin,
+                            &yaws,
+                            self.faces.hanging_height_m,
+                            self.faces.half_depth_m,
+                            self.faces.marker_length_m,
+                        );
+                    }
+                }
+                self.masks.push((key, DiskMask { radius: r, seen }));
+                self.masks.len() - 1
+            }
+        };
+        &self.masks[i].1
+    }
+}
+
 /// The set-cover instance of a placement: which candidate covers which target.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CoverageProblem {
@@ -731,6 +816,7 @@ impl CoverageProblem {
             target_of_cell[c as usize] = k as u32;
         }
         let mut vis = Visibility::with_table(grid, RayTable::new(r2));
+        let mut detect = cfg.detection.enabled.then(|| FaceMasks::new(grid, cfg, r2));
         let mut covers = Vec::with_capacity(candidates.len());
         let mut buf = Vec::new();
         let mut seen = vec![false; targets.len()];
@@ -754,6 +840,11 @@ impl CoverageProblem {
             for (lane, &k) in chunk.iter().enumerate() {
                 buf.clear();
                 push_targets(&vis, lane, &target_of_cell, &mut buf);
+                if let Some(masks) = detect.as_mut() {
+                    let c = &candidates[k as usize];
+                    let mask = masks.mask_at(grid, c.position);
+                    buf.retain(|&t| mask.sees(c.cell, targets[t as usize], grid.width));
+                }
                 for &t in &buf {
                     seen[t as usize] = true;
                 }
@@ -941,12 +1032,75 @@ mod tests {
         true
     }
 
+    /// The paper's model (range and line of sight), which most of these tests are
+    /// about; `detection_removes_the_blind_stretch_under_a_corridor_cuboid` turns the
+    /// camera model on.
     fn cfg(range_m: f64) -> PlacementConfig {
         PlacementConfig {
             range_m,
             candidate_clearance_m: 0.0,
             target_clearance_m: 0.0,
+            detection: Detection::paper(),
             ..PlacementConfig::default()
+        }
+    }
+
+    #[test]
+    fn detection_removes_the_blind_stretch_under_a_corridor_cuboid() {
+        // A 20 m × 2 m corridor at 5 cm, walls around; one candidate in the middle.
+        let (w, h) = (400, 40);
+        let mut g = OccupancyGrid::new(w + 2, h + 2, 0.05, [0.0, 0.0], FREE);
+        for x in 0..w + 2 {
+            g.set((x, 0), OCCUPIED);
+            g.set((x, h + 1), OCCUPIED);
+        }
+        for y in 0..h + 2 {
+            g.set((0, y), OCCUPIED);
+            g.set((w + 1, y), OCCUPIED);
+        }
+        let cl = clearance_map(&g);
+        let at = (201, 21);
+        let c: Vec<Candidate> = candidate_at(&g, &cl, at, 0.0).into_iter().collect();
+        let paper = CoverageProblem::build(&g, &cl, c.clone(), &cfg(4.25)).unwrap();
+        let camera_cfg = PlacementConfig {
+            detection: Detection::default(),
+            ..cfg(4.25)
+        };
+        let camera = CoverageProblem::build(&g, &cl, c, &camera_cfg).unwrap();
+        let cells = |p: &CoverageProblem| -> Vec<Cell> {
+            p.covers[0]
+                .iter()
+                .map(|&t| {
+                    let i = p.targets[t as usize] as usize;
+                    (i % p.width, i / p.width)
+                })
+                .collect()
+        };
+        let (seen_paper, seen_camera) = (cells(&paper), cells(&camera));
+        // The camera sees a subset: nothing right under the cuboid, the far ends of its
+        // disk along the corridor still.
+        assert!(seen_camera.iter().all(|c| seen_paper.contains(c)));
+        assert!(seen_paper.contains(&at) && !seen_camera.contains(&at));
+        assert!(seen_camera.contains(&(at.0 + 60, at.1)));
+        assert!(seen_camera.contains(&(at.0 - 60, at.1)));
+        let blind = seen_paper.len() - seen_camera.len();
+        let blind_m2 = blind as f64 * 0.05 * 0.05;
+        // About half a metre of the 2 m wide corridor.
+        assert!((0.6..=2.0).contains(&blind_m2), "{blind_m2} m² blind");
+        // Every cell the problem counts, the model agrees with cell by cell.
+        let faces = FaceConfig::for_placement(4.25, 0.2);
+        let yaws = face_layout(&g, g.cell_center(at), &faces).normal_yaws();
+        assert_eq!(yaws.len(), 2, "a corridor cuboid");
+        for &t in &seen_paper {
+            let model = Detection::default().sees_layout(
+                g.cell_center(t),
+                g.cell_center(at),
+                &yaws,
+                faces.hanging_height_m,
+                faces.half_depth_m,
+                0.2,
+            );
+            assert_eq!(model, seen_camera.contains(&t), "{t:?}");
         }
     }
 

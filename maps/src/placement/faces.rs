@@ -72,6 +72,22 @@ impl Default for FaceConfig {
     }
 }
 
+impl FaceConfig {
+    /// The faces of a placement with this range and marker side: the defaults with the
+    /// marker's side, and the sight for the corridor test never capped below the default
+    /// (it needs sight along the corridor of twice its width, even for short ranges).
+    /// Coverage and the marker database both take their layouts from it, so the faces
+    /// the placement counted on are the faces printed.
+    pub fn for_placement(range_m: f64, marker_length_m: f64) -> Self {
+        let defaults = FaceConfig::default();
+        FaceConfig {
+            marker_length_m,
+            sight_cap_m: range_m.max(defaults.sight_cap_m),
+            ..defaults
+        }
+    }
+}
+
 /// Why a marker database could not be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]

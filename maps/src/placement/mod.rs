@@ -2,8 +2,10 @@
 //! cell is covered, with as few cuboids as possible (the paper's "Map Preparation and
 //! Marker Placement", Algorithms 1–3), a better algorithm, and a proven lower bound.
 //!
-//! A cell is **covered** by a marker when it lies within the marker's tracking range and
-//! has a free line of sight to it through the grid ([`coverage`]). The **targets** are
+//! A cell is **covered** by a marker when it lies within the marker's tracking range, has
+//! a free line of sight to it through the grid ([`coverage`]), and the wearer's camera
+//! there detects one of the cuboid's faces ([`detection`]: the face turned towards the
+//! camera, large enough in the image). The **targets** are
 //! the navigable cells: free cells with at least [`PlacementConfig::target_clearance_m`]
 //! clearance (where a person can stand). **Candidates** are positions in free space
 //! with at least [`PlacementConfig::candidate_clearance_m`] clearance.
@@ -11,6 +13,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`coverage`] | the coverage model: line of sight, visible cells, the set-cover problem |
+//! | [`detection`] | the detectability model: when the wearer's camera detects a face (incidence, size in pixels), calibrated against the detector |
 //! | [`paper`] | the paper's algorithm, faithfully: rectangles, candidates, selective removal |
 //! | [`better`] | our algorithm: greedy set cover on a denser candidate set + local search |
 //! | [`bound`] | the floor: ILP / LP relaxation lower bound on the number of markers |
@@ -29,6 +32,7 @@ pub mod audit;
 pub mod better;
 pub mod bound;
 pub mod coverage;
+pub mod detection;
 pub mod faces;
 pub mod paper;
 pub mod print;
@@ -58,6 +62,17 @@ pub struct PlacementConfig {
     pub dense_spacing_m: f64,
     /// Time limit of the exact ILP; past it only the LP relaxation bound is reported.
     pub ilp_time_limit_s: f64,
+    /// When the wearer's camera detects a face ([`detection`]); a cell is covered only
+    /// where the cuboid's faces (their layout from [`faces::face_layout`]) are detectable.
+    pub detection: detection::Detection,
+}
+
+impl PlacementConfig {
+    /// The side of the markers this range stands for, metres: the paper's tracking
+    /// range is linear in the marker's side ([`TRACKING_RANGE_PER_MARKER_M`]).
+    pub fn marker_length_m(&self) -> f64 {
+        self.range_m / TRACKING_RANGE_PER_MARKER_M
+    }
 }
 
 impl Default for PlacementConfig {
@@ -68,6 +83,7 @@ impl Default for PlacementConfig {
             target_clearance_m: 0.25,
             dense_spacing_m: 0.5,
             ilp_time_limit_s: 10.0,
+            detection: detection::Detection::default(),
         }
     }
 }

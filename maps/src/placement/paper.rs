@@ -518,6 +518,7 @@ mod tests {
     use super::*;
     use crate::edt::clearance_map;
     use crate::grid::{FREE, OCCUPIED};
+    use crate::placement::detection::Detection;
     use proptest::prelude::*;
 
     /// Independent exact test: does the closed square of cell `(x, y)` meet the segment
@@ -583,9 +584,11 @@ mod tests {
         g
     }
 
+    /// The paper's model: these tests are about the paper's algorithm.
     fn cfg(range_m: f64) -> PlacementConfig {
         PlacementConfig {
             range_m,
+            detection: Detection::paper(),
             ..PlacementConfig::default()
         }
     }
@@ -789,6 +792,7 @@ mod tests {
             range_m: 1.0,
             candidate_clearance_m: 0.0,
             target_clearance_m: 0.0,
+            detection: Detection::paper(),
             ..PlacementConfig::default()
         };
         let (p, _) = place(&g, &clearance_map(&g), &c).unwrap_or_else(|e| panic!("{e}"));
@@ -806,7 +810,7 @@ mod tests {
                 s ^= s << 13; s ^= s >> 7; s ^= s << 17;
                 if s % 6 == 0 { *v = OCCUPIED; }
             }
-            let c = PlacementConfig { range_m: range, candidate_clearance_m: 0.0, target_clearance_m: 0.0, ..PlacementConfig::default() };
+            let c = PlacementConfig { range_m: range, candidate_clearance_m: 0.0, target_clearance_m: 0.0, detection: Detection::paper(), ..PlacementConfig::default() };
             let cl = clearance_map(&g);
             let (p, _) = place(&g, &cl, &c).map_err(|e| TestCaseError::fail(e.to_string()))?;
             let unc: std::collections::HashSet<Cell> = p.uncoverable.iter().filter_map(|&q| g.cell_at(q)).collect();

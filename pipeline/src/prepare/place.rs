@@ -225,24 +225,22 @@ pub fn marker_plan(
     let mut timings = Vec::new();
     steps.begin(Stage::Faces)?;
     let t = Instant::now();
-    // The corridor test needs sight along the corridor of twice its width: never cap
-    // the sight below the default (a 20 cm marker's range), even for short ranges.
-    let defaults = FaceConfig::default();
-    let face_cfg = FaceConfig {
-        marker_length_m: marker_size_m,
-        sight_cap_m: cfg.range_m.max(defaults.sight_cap_m),
-        ..defaults
-    };
+    let face_cfg = FaceConfig::for_placement(cfg.range_m, marker_size_m);
     let db =
         faces::marker_db_for(grid, &placement.markers, &face_cfg).map_err(PrepareError::Faces)?;
     timings.push(("faces", t.elapsed()));
 
     steps.begin(Stage::Association)?;
     let t = Instant::now();
-    let association = association::associate(grid, graph, &db, cfg.range_m);
+    let association = association::associate(grid, graph, &db, cfg.range_m, &cfg.detection);
     let mut destinations = destinations.to_vec();
-    let destination_markers =
-        association::associate_destinations(grid, &db, cfg.range_m, &mut destinations);
+    let destination_markers = association::associate_destinations(
+        grid,
+        &db,
+        cfg.range_m,
+        &cfg.detection,
+        &mut destinations,
+    );
     timings.push(("association", t.elapsed()));
 
     steps.begin(Stage::Audit)?;
@@ -250,6 +248,7 @@ pub fn marker_plan(
     let audit_cfg = AuditConfig {
         range_m: cfg.range_m,
         candidate_clearance_m: cfg.candidate_clearance_m,
+        detection: cfg.detection,
         ..AuditConfig::default()
     };
     let audit = audit::audit(grid, clearance, graph, &db, &audit_cfg);
