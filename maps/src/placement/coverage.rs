@@ -50,6 +50,7 @@
 use nalgebra::Point2;
 use thiserror::Error;
 
+use super::cover_sets::CoverSets;
 use super::{Candidate, PlacementConfig};
 use crate::edt::ClearanceMap;
 use crate::grid::{Cell, OccupancyGrid, is_free_value};
@@ -642,9 +643,11 @@ pub fn candidate_at(
     })
 }
 
-/// The set-cover instance of a placement: which candidate covers which target.
+/// The set-cover instance of a placement: which candidate covers which target. The
+/// cover sets are plain vectors unless another [`CoverSets`] storage is asked for
+/// ([`CoverageProblem::build_stored`]).
 #[derive(Clone, Debug, PartialEq)]
-pub struct CoverageProblem {
+pub struct CoverageProblem<S = Vec<Vec<u32>>> {
     /// Grid columns.
     pub width: usize,
     /// Grid rows.
@@ -658,7 +661,7 @@ pub struct CoverageProblem {
     /// The valid candidates (free, with the candidate clearance), in the order given.
     pub candidates: Vec<Candidate>,
     /// Per candidate: sorted indices into `targets` of the targets it covers.
-    pub covers: Vec<Vec<u32>>,
+    pub covers: S,
     /// Indices into `targets` that no candidate covers, sorted.
     pub uncoverable: Vec<u32>,
 }
@@ -684,6 +687,23 @@ impl CoverageProblem {
     /// refused with [`PlacementError::TooLarge`] (an extrapolated size) as soon as the
     /// limit is passed — memory never grows past the limit.
     pub fn build_with_limit(
+        grid: &OccupancyGrid,
+        clearance: &ClearanceMap,
+        candidates: Vec<Candidate>,
+        cfg: &PlacementConfig,
+        max_bytes: u64,
+    ) -> Result<Self, PlacementError> {
+        Self::build_stored(grid, clearance, candidates, cfg, max_bytes)
+    }
+}
+
+impl<S: CoverSets> CoverageProblem<S> {
+    /// As [`CoverageProblem::build_with_limit`], with the cover sets stored as `S` (for
+    /// example [`RunCovers`](super::cover_sets::RunCovers), far less memory). The
+    /// sets, and which problems the limit refuses, are the same whatever the storage:
+    /// the limit counts the bytes of the plain vectors (an upper bound for runs of at
+    /// least two targets on average).
+    pub fn build_stored(
         grid: &OccupancyGrid,
         clearance: &ClearanceMap,
         candidates: Vec<Candidate>,
@@ -731,7 +751,7 @@ impl CoverageProblem {
             target_of_cell[c as usize] = k as u32;
         }
         let mut vis = Visibility::with_table(grid, RayTable::new(r2));
-        let mut covers = Vec::with_capacity(candidates.len());
+        let mut covers = S::with_candidates(candidates.len());
         let mut buf = Vec::new();
         let mut seen = vec![false; targets.len()];
         let mut bytes: u64 = 0;
@@ -744,7 +764,6 @@ impl CoverageProblem {
                 let (x, y) = candidates[k as usize].cell;
                 (y / SPATIAL_STRIP, x, y)
             });
-            covers.resize(candidates.len(), Vec::new());
         }
         let mut cells = Vec::with_capacity(LANES);
         for (b, chunk) in order.chunks(LANES).enumerate() {
@@ -769,11 +788,7 @@ impl CoverageProblem {
                         candidates: candidates.len(),
                     });
                 }
-                if watch {
-                    covers.push(buf.clone());
-                } else {
-                    covers[k as usize] = buf.clone();
-                }
+                covers.set(k as usize, &buf);
             }
         }
         let uncoverable = (0..targets.len() as u32)
@@ -801,10 +816,8 @@ impl CoverageProblem {
     pub fn covered_by(&self, chosen: &[usize]) -> Vec<bool> {
         let mut cov = vec![false; self.targets.len()];
         for &c in chosen {
-            if let Some(set) = self.covers.get(c) {
-                for &t in set {
-                    cov[t as usize] = true;
-                }
+            if c < self.covers.candidates() {
+                self.covers.for_each_target(c, |t| cov[t as usize] = true);
             }
         }
         cov

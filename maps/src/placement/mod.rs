@@ -11,6 +11,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`coverage`] | the coverage model: line of sight, visible cells, the set-cover problem |
+//! | [`cover_sets`] | how the problem stores its cover sets: plain vectors, or runs (compact) |
 //! | [`paper`] | the paper's algorithm, faithfully: rectangles, candidates, selective removal |
 //! | [`better`] | our algorithm: greedy set cover on a denser candidate set + local search |
 //! | [`bound`] | the floor: ILP / LP relaxation lower bound on the number of markers |
@@ -28,6 +29,7 @@ pub mod association;
 pub mod audit;
 pub mod better;
 pub mod bound;
+pub mod cover_sets;
 pub mod coverage;
 pub mod faces;
 pub mod paper;

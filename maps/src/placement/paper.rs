@@ -61,6 +61,7 @@
 //! computed exactly by one pass over the markers in (cover size, reverse clearance rank)
 //! order.
 
+use super::cover_sets::{CoverSets, RunCovers};
 use super::coverage::{self, CoverageProblem, PlacementError, check_grid, range_cells_sq};
 use super::{Algorithm, Candidate, Placement, PlacementConfig};
 use crate::edt::ClearanceMap;
@@ -386,24 +387,31 @@ pub fn snap(
 }
 
 /// Algorithm 3 on a built problem: the candidates kept and the removal order (indices
-/// into `problem.candidates`, which must be sorted by clearance, farthest first).
-pub fn selective_removal(problem: &CoverageProblem) -> (Vec<usize>, Vec<usize>) {
+/// into `problem.candidates`, which must be sorted by clearance, farthest first). The
+/// covers are runs of targets ([`RunCovers`]): the paper's candidates are many (50 221 on
+/// the 21 000 m² synthetic building), and the pass only counts.
+pub fn selective_removal(problem: &CoverageProblem<RunCovers>) -> (Vec<usize>, Vec<usize>) {
     let n = problem.candidates.len();
+    let covers = &problem.covers;
     let mut count = vec![0u32; problem.targets.len()];
-    for set in &problem.covers {
-        for &t in set {
-            count[t as usize] += 1;
+    for k in 0..n {
+        for r in covers.runs(k) {
+            count[r.range()].iter_mut().for_each(|c| *c += 1);
         }
     }
+    let sizes: Vec<usize> = (0..n).map(|k| covers.size(k)).collect();
     let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by_key(|&i| (problem.covers[i].len(), std::cmp::Reverse(i)));
+    order.sort_by_key(|&i| (sizes[i], std::cmp::Reverse(i)));
     let mut kept = vec![true; n];
     let mut removed = Vec::new();
     for m in order {
-        let set = &problem.covers[m];
-        if set.iter().all(|&t| count[t as usize] >= 2) {
-            for &t in set {
-                count[t as usize] -= 1;
+        let runs = covers.runs(m);
+        if runs
+            .iter()
+            .all(|r| count[r.range()].iter().all(|&c| c >= 2))
+        {
+            for r in runs {
+                count[r.range()].iter_mut().for_each(|c| *c -= 1);
             }
             kept[m] = false;
             removed.push(m);
@@ -477,7 +485,13 @@ pub fn place(
 
     // Algorithm 3.
     candidates.sort_by(|a, b| b.clearance_m.total_cmp(&a.clearance_m));
-    let problem = CoverageProblem::build(grid, clearance, candidates, cfg)?;
+    let problem = CoverageProblem::<RunCovers>::build_stored(
+        grid,
+        clearance,
+        candidates,
+        cfg,
+        coverage::DEFAULT_MAX_COVER_BYTES,
+    )?;
     let (chosen, removed) = selective_removal(&problem);
     let covered = problem.covered_by(&chosen).iter().filter(|&&c| c).count();
     let placement = Placement {
@@ -493,6 +507,8 @@ pub fn place(
         rectangles = trimmed.len(),
         segments = segments.len(),
         candidates = problem.candidates.len(),
+        cover_runs = problem.covers.run_count(),
+        cover_bytes = problem.covers.heap_bytes(),
         markers = chosen.len(),
         "paper placement"
     );
@@ -505,7 +521,9 @@ pub fn place(
         generated,
         snapped,
         dropped,
-        cover_sizes: problem.covers.iter().map(Vec::len).collect(),
+        cover_sizes: (0..problem.candidates.len())
+            .map(|k| problem.covers.size(k))
+            .collect(),
         candidates: problem.candidates,
         removed,
         chosen,
