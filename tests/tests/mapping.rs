@@ -86,7 +86,10 @@ fn lab_survey_maps_within_two_cells_and_the_pose_graph_helps() {
     assert_eq!(r.site, "lab");
     check_site(&r);
     // Real loops: the pose graph beats the paper's chain on markers and trajectory.
-    let (smooth, graph) = (variant(&r, Variant::Smoothed), variant(&r, Variant::PoseGraph));
+    let (smooth, graph) = (
+        variant(&r, Variant::Smoothed),
+        variant(&r, Variant::PoseGraph),
+    );
     assert!(graph.ate.rmse_m < smooth.ate.rmse_m);
     assert!(graph.markers.mean_position_m < smooth.markers.mean_position_m);
     assert!(graph.markers.max_position_m < smooth.markers.max_position_m);
@@ -107,10 +110,11 @@ fn corridor_survey_maps_within_two_cells_and_the_graph_cuts_the_drift() {
     .unwrap();
     check_site(&r);
     assert!(r.survey.counts.loop_closures >= 5);
-    let (smooth, graph) = (variant(&r, Variant::Smoothed), variant(&r, Variant::PoseGraph));
-    assert!(
-        graph.markers_from_anchor.max_position_m < smooth.markers_from_anchor.max_position_m
+    let (smooth, graph) = (
+        variant(&r, Variant::Smoothed),
+        variant(&r, Variant::PoseGraph),
     );
+    assert!(graph.markers_from_anchor.max_position_m < smooth.markers_from_anchor.max_position_m);
 }
 
 fn args(out: &Path) -> MapArgs {

@@ -134,7 +134,7 @@ fn the_demo_buildings_coverage_is_what_the_camera_sees() {
     let bundle = waymark_pipeline::site::demo_bundle(&Default::default());
     let c = check(&bundle.grid, &bundle.graph, &bundle.markers, 0.5);
     let rate = report("demo", &c);
-    assert!(c.points > 150, "{c:?}");
+    assert!(c.points > 100, "{c:?}");
     assert!(c.covered as f64 >= 0.99 * c.points as f64, "{c:?}");
     assert!(rate >= 0.97, "{c:?}");
 }

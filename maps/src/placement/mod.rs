@@ -14,6 +14,7 @@
 //! |---|---|
 //! | [`coverage`] | the coverage model: line of sight, visible cells, the set-cover problem |
 //! | [`detection`] | the detectability model: when the wearer's camera detects a face (incidence, size in pixels), calibrated against the detector |
+//! | [`cover_sets`] | how the problem stores its cover sets: plain vectors, or runs (compact) |
 //! | [`paper`] | the paper's algorithm, faithfully: rectangles, candidates, selective removal |
 //! | [`better`] | our algorithm: greedy set cover on a denser candidate set + local search |
 //! | [`bound`] | the floor: ILP / LP relaxation lower bound on the number of markers |
@@ -31,6 +32,7 @@ pub mod association;
 pub mod audit;
 pub mod better;
 pub mod bound;
+pub mod cover_sets;
 pub mod coverage;
 pub mod detection;
 pub mod faces;
