@@ -55,6 +55,7 @@ fn resample(line: &[Point2<f64>], spacing_m: f64) -> Vec<Point2<f64>> {
     out
 }
 
+#[allow(clippy::unwrap_used)] // a test helper: any failure is the test's
 fn check(grid: &OccupancyGrid, graph: &PathGraph, db: &MarkerDb, spacing_m: f64) -> Check {
     let detection = Detection::default();
     let range_m = tracking_range_m(db.marker_length_m);

@@ -895,9 +895,11 @@ pub fn detection_calibration_sets(draws: u32) -> (Vec<AccuracyConfig>, Vec<Accur
         camera_below_m: 0.75,
         ..base.clone()
     }];
-    let mut render = RenderConfig::default();
-    render.noise_seed = 1000;
-    render.background_seed = 7;
+    let render = RenderConfig {
+        noise_seed: 1000,
+        background_seed: 7,
+        ..RenderConfig::default()
+    };
     let held_out = [0.5, 1.0]
         .into_iter()
         .map(|below| AccuracyConfig {
