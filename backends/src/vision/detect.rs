@@ -5,7 +5,9 @@
 //! 1. Grey conversion (only of the region searched).
 //! 2. `aruco::detect_markers` with `CORNER_REFINE_NONE`, optionally in ArUco3 fast mode
 //!    ([`Aruco3`]) and optionally only in a crop around the previous detections
-//!    ([`RoiConfig`]), falling back to the full frame when the crop shows nothing.
+//!    ([`RoiConfig`]), falling back to the full frame when the crop shows nothing and
+//!    searching the full frame anyway every few frames, so that a marker coming into
+//!    view outside the crop is found within a bounded time.
 //! 3. Corner refinement ([`Refinement::Adaptive`] by default): `cornerSubPix` with a
 //!    half-window of `clamp(round(shortest_edge_px / 12), 1, 5)` pixels, so the window
 //!    never spans more than about one bit cell. OpenCV 4.6's own `CORNER_REFINE_SUBPIX`
@@ -18,6 +20,8 @@
 //! Poses are `camera_from_face`: the face frame of `waymark_maps::markers` (origin at
 //! the centre of the black square, x right, y up, z out of the face) in OpenCV's camera
 //! frame (x right, y down, z forward), metres.
+
+use std::num::NonZeroU32;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use opencv::core::{
@@ -64,7 +68,36 @@ pub struct Aruco3 {
     pub min_side_px: f64,
 }
 
-/// Region-of-interest tracking: search a crop around the previous detections first.
+/// The default of [`RoiConfig::full_frame_every_frames`]: every fourth frame is
+/// searched whole.
+pub const DEFAULT_FULL_FRAME_EVERY_FRAMES: NonZeroU32 = match NonZeroU32::new(4) {
+    Some(n) => n,
+    None => NonZeroU32::MIN,
+};
+
+/// Region-of-interest tracking: search a crop around the previous detections first,
+/// and the whole frame on a schedule.
+///
+/// A crop shows only the markers that were already found: a marker that comes into
+/// view elsewhere in the frame — the nearer cuboid the tracker hands over to, a second
+/// cuboid whose co-observation checks the map — is not searched for while the crop
+/// keeps finding something. So every [`full_frame_every_frames`](Self::full_frame_every_frames)-th
+/// frame is searched whole, whatever the crop would show; and a crop that shows
+/// nothing still falls back to the whole frame at once.
+///
+/// **The bound.** At most `full_frame_every_frames − 1` frames in a row are searched
+/// only in the crop, so a marker anywhere in the frame is searched for within
+/// `full_frame_every_frames − 1` frame intervals of coming into view. The default, 4,
+/// makes that 3 frames: 0.2 s at the simulated camera's 15 Hz, 0.1 s at 30 Hz, and
+/// 0.3 s at 10 Hz (a detector falling behind). That is within the tracker's
+/// `lost_after_s` (0.3 s by default), the time it lets pass without a measurement of
+/// what it holds before it gives up on it: the cuboid a hand-over turns the turret to
+/// (chosen from the database, before the camera sees it) is measured no later than the
+/// tracker would notice that it is not. The cost: one frame in four pays the
+/// full-frame price (see the `vision` bench: this mixed schedule is the realistic
+/// figure, the crop-only one a best case). A schedule in frames rather than seconds,
+/// because the detector has no clock (it also reads files and image sequences) and
+/// its share of CPU is then fixed; the bound in seconds scales with the frame rate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RoiConfig {
     /// Margin added on each side of the previous detections' bounding box, as a
@@ -72,6 +105,10 @@ pub struct RoiConfig {
     pub margin: f64,
     /// Smallest margin, pixels.
     pub min_margin_px: i32,
+    /// Every this-many-th frame is searched whole even when the crop would find
+    /// markers (1: every frame; `NonZeroU32::MAX`: only when the crop finds nothing,
+    /// the best case the bench times). Default [`DEFAULT_FULL_FRAME_EVERY_FRAMES`].
+    pub full_frame_every_frames: NonZeroU32,
 }
 
 impl Default for RoiConfig {
@@ -79,6 +116,7 @@ impl Default for RoiConfig {
         RoiConfig {
             margin: 0.5,
             min_margin_px: 24,
+            full_frame_every_frames: DEFAULT_FULL_FRAME_EVERY_FRAMES,
         }
     }
 }
@@ -203,6 +241,10 @@ pub struct Detector {
     distortion: Mat,
     object_points: Vector<Point3f>,
     roi: Option<Rect>,
+    /// Frames in a row searched only in the crop.
+    crop_only_frames: u32,
+    /// Whether the last [`Detector::detect`] searched the whole frame.
+    searched_full_frame: bool,
     gray: Mat,
 }
 
@@ -266,6 +308,8 @@ impl Detector {
             params,
             object_points,
             roi: None,
+            crop_only_frames: 0,
+            searched_full_frame: false,
             gray: Mat::default(),
         })
     }
@@ -284,27 +328,44 @@ impl Detector {
     /// Forgets the previous detections: the next frame is searched whole.
     pub fn reset_roi(&mut self) {
         self.roi = None;
+        self.crop_only_frames = 0;
+    }
+
+    /// Whether the last [`detect`](Self::detect) searched the whole frame (always
+    /// outside ROI mode; in ROI mode on the schedule of
+    /// [`RoiConfig::full_frame_every_frames`] and whenever the crop showed nothing).
+    /// When it did not, a marker missing from its answer may simply lie outside the
+    /// crop: only a whole-frame search is evidence that a marker is not in view.
+    pub fn searched_full_frame(&self) -> bool {
+        self.searched_full_frame
     }
 
     /// Detects the markers in a BGR, BGRA or grey frame, with their poses.
     ///
-    /// In ROI mode this searches the crop around the previous detections first and the
-    /// full frame only when the crop shows no marker.
+    /// In ROI mode this searches the crop around the previous detections first, and
+    /// the full frame when the crop shows no marker or when the schedule says so (see
+    /// [`RoiConfig`]).
     pub fn detect(&mut self, image: &Mat) -> Result<Vec<Detection>, VisionError> {
         let full = Rect::new(0, 0, image.cols(), image.rows());
         if image.empty() {
             return Err(VisionError::InvalidConfig("the image is empty".into()));
         }
-        if let (Some(roi_cfg), Some(prev)) = (self.config.roi, self.roi) {
+        if let (Some(roi_cfg), Some(prev)) = (self.config.roi, self.roi)
+            && self.crop_only_frames.saturating_add(1) < roi_cfg.full_frame_every_frames.get()
+        {
             let crop = expand(prev, roi_cfg, full);
             if crop != full {
                 let found = self.detect_in(image, crop)?;
                 if !found.is_empty() {
                     self.roi = bounding_box(&found, full);
+                    self.crop_only_frames += 1;
+                    self.searched_full_frame = false;
                     return Ok(found);
                 }
             }
         }
+        self.crop_only_frames = 0;
+        self.searched_full_frame = true;
         let found = self.detect_in(image, full)?;
         self.roi = if self.config.roi.is_some() {
             bounding_box(&found, full)
@@ -785,6 +846,140 @@ mod tests {
             Mat::new_rows_cols_with_default(H, W, core::CV_8UC1, Scalar::all(110.0)).unwrap();
         assert!(det.detect(&blank).unwrap().is_empty());
         assert_eq!(det.roi(), None);
+    }
+
+    /// A rendered 1280×720 frame (the sim camera's renderer) of one face per cuboid at
+    /// `(x, y)` metres ahead and to the left of a camera at the origin looking along
+    /// world +x, each face turned to the camera. `seed` varies the noise.
+    fn scene(cuboids: &[(u32, f64, f64)], seed: u64) -> Mat {
+        use crate::sim::camera::{RenderConfig, render_frame};
+        use waymark_maps::markers::{Cuboid, Face, MarkerDb};
+        let db = MarkerDb {
+            dictionary: "DICT_4X4_50".into(),
+            marker_length_m: 0.20,
+            cuboids: cuboids
+                .iter()
+                .map(|&(id, x, y)| Cuboid {
+                    id,
+                    position: Point3::new(x, y, 1.8),
+                    half_depth_m: 0.125,
+                    faces: vec![Face {
+                        aruco_id: id,
+                        normal_yaw_rad: std::f64::consts::PI,
+                    }],
+                })
+                .collect(),
+            id_reuse_separation_m: None,
+        };
+        // Optical x = world −y (right), y = world −z (down), z = world +x (forward).
+        let r = Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+        let world_from_camera = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 1.8),
+            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r)),
+        );
+        let cfg = RenderConfig {
+            width_px: W as u32,
+            height_px: H as u32,
+            noise_seed: seed,
+            ..RenderConfig::default()
+        };
+        render_frame(&db, &world_from_camera, &intrinsics(), &cfg).unwrap()
+    }
+
+    /// The review's defect: in ROI mode a marker that stays in view kept the crop on
+    /// itself, so a second marker coming into view elsewhere (the nearer cuboid of a
+    /// hand-over) was never searched for. With the schedule it is found within
+    /// `full_frame_every_frames − 1` frames, and from then on the crop holds both.
+    #[test]
+    fn roi_mode_finds_a_marker_that_comes_into_view_outside_the_crop() {
+        let every = DEFAULT_FULL_FRAME_EVERY_FRAMES.get();
+        assert_eq!(RoiConfig::default().full_frame_every_frames.get(), every);
+        let tracked = (7, 3.0, 0.6); // 3 m ahead, 200 px left of the centre
+        let nearer = (3, 2.0, -0.6); // 2 m ahead, 300 px right of the centre
+        let mut config = DetectorConfig::new(Dictionary::Dict4x4_50, 0.20);
+        config.roi = Some(RoiConfig::default());
+        let mut det = Detector::new(config, &intrinsics()).unwrap();
+        let ids = |found: &[Detection]| found.iter().map(|d| d.aruco_id).collect::<Vec<_>>();
+        // The tracked marker alone: found in the full frame, then in its crop; the last
+        // of these frames is a scheduled full-frame search (the worst case for what
+        // comes into view next).
+        for k in 0..=every {
+            let found = det.detect(&scene(&[tracked], u64::from(k))).unwrap();
+            assert_eq!(ids(&found), [7], "frame {k}");
+        }
+        let roi = det.roi().unwrap();
+        assert!(roi[2] < W / 4 && roi[3] < H / 4, "{roi:?}");
+        // The nearer marker comes into view outside the crop.
+        let mut first_seen = None;
+        let mut searched_whole = Vec::new();
+        for k in 0..3 * every {
+            let found = det
+                .detect(&scene(&[tracked, nearer], 10 + u64::from(k)))
+                .unwrap();
+            searched_whole.push(det.searched_full_frame());
+            assert!(ids(&found).contains(&7), "frame {k}: {:?}", ids(&found));
+            if ids(&found).contains(&3) {
+                first_seen.get_or_insert(k);
+            } else {
+                assert!(first_seen.is_none(), "lost again at frame {k}");
+                assert!(!det.searched_full_frame(), "frame {k}");
+            }
+        }
+        let first_seen = first_seen.unwrap_or_else(|| {
+            panic!(
+                "the nearer marker was never found in {} frames (full-frame searches: \
+                 {searched_whole:?})",
+                3 * every
+            )
+        });
+        assert!(
+            first_seen < every,
+            "found {first_seen} frames after it came into view, bound {}",
+            every - 1
+        );
+        assert_eq!(
+            first_seen,
+            every - 1,
+            "the worst case, right after a full search"
+        );
+        // One whole-frame search in `every` frames, and only then.
+        let expected: Vec<bool> = (1..=3 * every).map(|k| k % every == 0).collect();
+        assert_eq!(searched_whole, expected);
+        let roi = det.roi().unwrap();
+        assert!(roi[2] > 400, "the crop now holds both markers: {roi:?}");
+    }
+
+    #[test]
+    fn roi_mode_without_the_schedule_is_the_crop_only_best_case() {
+        let mut config = DetectorConfig::new(Dictionary::Dict4x4_50, 0.20);
+        config.roi = Some(RoiConfig {
+            full_frame_every_frames: NonZeroU32::MAX,
+            ..RoiConfig::default()
+        });
+        let mut det = Detector::new(config, &intrinsics()).unwrap();
+        assert_eq!(det.detect(&scene(&[(7, 3.0, 0.6)], 0)).unwrap().len(), 1);
+        assert!(det.searched_full_frame());
+        for k in 1..6 {
+            let found = det
+                .detect(&scene(&[(7, 3.0, 0.6), (3, 2.0, -0.6)], k))
+                .unwrap();
+            assert_eq!(found.len(), 1, "frame {k}");
+            assert!(!det.searched_full_frame());
+        }
+        // Every frame whole: both, each time.
+        let mut config = DetectorConfig::new(Dictionary::Dict4x4_50, 0.20);
+        config.roi = Some(RoiConfig {
+            full_frame_every_frames: NonZeroU32::MIN,
+            ..RoiConfig::default()
+        });
+        let mut det = Detector::new(config, &intrinsics()).unwrap();
+        for k in 0..3 {
+            let found = det
+                .detect(&scene(&[(7, 3.0, 0.6), (3, 2.0, -0.6)], k))
+                .unwrap();
+            assert_eq!(found.len(), 2, "frame {k}");
+            assert!(det.searched_full_frame());
+        }
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //!
 //! | module | what |
 //! |---|---|
-//! | [`detect`] | the [`Detector`]: ArUco detection, corner refinement scaled to the marker, optional ArUco3 fast mode and region-of-interest tracking, IPPE pose with both solutions |
+//! | [`detect`] | the [`Detector`]: ArUco detection, corner refinement scaled to the marker, optional ArUco3 fast mode and region-of-interest tracking (with the full frame searched on a schedule), IPPE pose with both solutions |
 //! | [`intrinsics`] | [`Intrinsics`] read from OpenCV FileStorage (YAML or XML) |
 //! | [`dictionary`] | [`Dictionary`] names as OpenCV spells them |
 //! | [`mosse`] | [`mosse::MosseBridge`]: a MOSSE tracker that bridges the frames in which detection misses the marker |
@@ -30,8 +30,8 @@ pub use opencv;
 
 pub use crate::camera::{Camera, CameraError, Frame, Image, OpenCvCamera};
 pub use detect::{
-    AMBIGUITY_RATIO, Aruco3, Detection, Detector, DetectorConfig, PoseSolution, Refinement,
-    RoiConfig, choose_solution,
+    AMBIGUITY_RATIO, Aruco3, DEFAULT_FULL_FRAME_EVERY_FRAMES, Detection, Detector, DetectorConfig,
+    PoseSolution, Refinement, RoiConfig, choose_solution,
 };
 pub use dictionary::Dictionary;
 pub use intrinsics::Intrinsics;
