@@ -86,7 +86,7 @@ mod real {
     use crate::localizer::{Localizer, LocalizerError, LocalizerStatus};
     use crate::open::OpenContext;
     use crate::sim::camera::{SharedPanTilt, SimCamera};
-    use crate::tracker::{MarkerTracker, TrackerOutput, TrackerStatus};
+    use crate::tracker::{FrameSearch, MarkerTracker, TrackerOutput, TrackerStatus};
     use crate::turret::Turret;
     use crate::vision::detect::{Detector, DetectorConfig, RoiConfig, choose_solution};
     use crate::vision::intrinsics::Intrinsics;
@@ -321,7 +321,15 @@ mod real {
                     tilt_rad: state.tilt_rad,
                 });
             }
-            let out = self.tracker.observe(frame.stamp_s, &observations);
+            // A crop is no evidence that a face outside it is not in view.
+            let searched = if self.detector.searched_full_frame() {
+                FrameSearch::Whole
+            } else {
+                FrameSearch::Crop
+            };
+            let out = self
+                .tracker
+                .observe_searched(frame.stamp_s, &observations, searched);
             let mut command = (out.turret.pan_rad, out.turret.tilt_rad);
             if let Some(mosse) = self.mosse.as_mut() {
                 let db = self.tracker.db();

@@ -24,7 +24,9 @@
 //! * **Self-healing map** ([`health`]): faces seen where the database says they are not
 //!   become [`Suspect`]s and are excluded from localization until
 //!   [`MarkerTracker::confirm`] or [`MarkerTracker::accept_moved`]; a cuboid with a
-//!   suspect face is no longer chosen for the turret.
+//!   suspect face is no longer chosen for the turret. A face aimed at and not seen counts
+//!   towards [`Missing`] only in frames searched whole ([`FrameSearch`]): a
+//!   region-of-interest crop is no evidence of absence.
 //!
 //! A published pose carries the stamp of the measurement it was updated with (the
 //! camera frame's time), so its age is known; none older than `max_age_s` is ever
@@ -197,6 +199,21 @@ pub struct TrackerOutput {
     pub status: TrackerStatus,
     /// What happened.
     pub flags: TrackerFlags,
+}
+
+/// How much of a camera frame the detector searched: what the absence of a face from
+/// the frame's observations means.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameSearch {
+    /// The whole frame: a face that is not among the observations was not in view (or
+    /// not detectable). The only kind of frame that counts towards a face being
+    /// missing.
+    #[default]
+    Whole,
+    /// Only a crop (the detector's region of interest around the previous detections):
+    /// a face outside it may well be in view, so its absence says nothing.
+    Crop,
 }
 
 /// One usable observation, resolved against the database.
@@ -445,11 +462,26 @@ impl MarkerTracker {
         }
     }
 
-    /// Processes one camera frame at `frame_stamp_s` with the faces detected in it.
+    /// Processes one camera frame at `frame_stamp_s` with the faces detected in it, the
+    /// whole frame having been searched.
     pub fn observe(
         &mut self,
         frame_stamp_s: f64,
         observations: &[FaceObservation],
+    ) -> TrackerOutput {
+        self.observe_searched(frame_stamp_s, observations, FrameSearch::Whole)
+    }
+
+    /// [`observe`](Self::observe) for a frame of which the detector searched
+    /// `searched`: a face aimed at and not observed counts towards it being missing only
+    /// when the whole frame was searched (a region-of-interest crop shows only the
+    /// markers around the previous detections, not the cuboid a hand-over just turned
+    /// the turret to).
+    pub fn observe_searched(
+        &mut self,
+        frame_stamp_s: f64,
+        observations: &[FaceObservation],
+        searched: FrameSearch,
     ) -> TrackerOutput {
         let mut flags = TrackerFlags::default();
         let filter_stamp = self.filter.as_ref().map(PoseFilter::stamp_s);
@@ -473,10 +505,12 @@ impl MarkerTracker {
                 .then(a.range_m.total_cmp(&b.range_m))
         });
 
-        // Missing faces: the last command aimed at a face that this frame does not show.
+        // Missing faces: the last command aimed at a face that this frame, searched
+        // whole, does not show.
         if let Some((cuboid, aruco_id, from)) = self.aimed.take() {
             let shown = observations.iter().any(|o| o.aruco_id == aruco_id);
             if !shown
+                && searched == FrameSearch::Whole
                 && self
                     .health
                     .aimed_but_unseen(cuboid, aruco_id, from, frame_stamp_s)

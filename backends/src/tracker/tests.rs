@@ -173,6 +173,22 @@ fn run(
     noise: &mut Noise,
     blind: impl Fn(f64) -> bool,
 ) -> Vec<Frame> {
+    run_searched(tracker, camera, truth_at, duration_s, noise, blind, |obs| {
+        (obs, FrameSearch::Whole)
+    })
+}
+
+/// [`run`] with a detector between the camera and the tracker: `detect` takes what the
+/// whole frame shows and returns what it found and how much of the frame it searched.
+fn run_searched(
+    tracker: &mut MarkerTracker,
+    camera: &Camera,
+    truth_at: impl Fn(f64) -> Pose2,
+    duration_s: f64,
+    noise: &mut Noise,
+    blind: impl Fn(f64) -> bool,
+    mut detect: impl FnMut(Vec<FaceObservation>) -> (Vec<FaceObservation>, FrameSearch),
+) -> Vec<Frame> {
     let t0 = truth_at(0.0);
     let nearest = camera
         .physical
@@ -191,11 +207,11 @@ fn run(
     for k in 0..=n {
         let t = k as f64 / FPS;
         let truth = truth_at(t);
-        let obs = if blind(t) {
+        let (obs, searched) = detect(if blind(t) {
             Vec::new()
         } else {
             camera.see(&truth, pan, tilt, t, noise)
-        };
+        });
         let raw = obs
             .iter()
             .filter_map(|o| {
@@ -207,7 +223,7 @@ fn run(
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .map(|r| r.1);
-        let out = tracker.observe(t, &obs);
+        let out = tracker.observe_searched(t, &obs, searched);
         pan = out.turret.pan_rad;
         tilt = out.turret.tilt_rad;
         frames.push(Frame { truth, raw, out });
@@ -670,6 +686,157 @@ fn a_missing_cuboid_is_reported_and_skipped() {
         end.out.status
     );
     assert!(tracker.confirm(missing[0].aruco_id));
+}
+
+/// A region-of-interest detector as `vision::detect` runs it, in cuboids rather than
+/// pixels: it searches only the cuboids it found in the previous frame, unless that
+/// shows nothing or the frame is the `full_frame_every`-th since the last full search
+/// (`u32::MAX`: never on schedule).
+struct RoiDetector {
+    in_crop: Vec<u32>,
+    crop_only_frames: u32,
+    full_frame_every: u32,
+}
+
+impl RoiDetector {
+    fn new(full_frame_every: u32) -> Self {
+        Self {
+            in_crop: Vec::new(),
+            crop_only_frames: 0,
+            full_frame_every,
+        }
+    }
+
+    fn detect(&mut self, visible: Vec<FaceObservation>) -> (Vec<FaceObservation>, FrameSearch) {
+        let cuboid_of = |o: &FaceObservation| o.aruco_id / 10;
+        let in_crop: Vec<FaceObservation> = visible
+            .iter()
+            .filter(|o| self.in_crop.contains(&cuboid_of(o)))
+            .copied()
+            .collect();
+        let (found, searched) = if !in_crop.is_empty()
+            && self.crop_only_frames.saturating_add(1) < self.full_frame_every
+        {
+            self.crop_only_frames += 1;
+            (in_crop, FrameSearch::Crop)
+        } else {
+            self.crop_only_frames = 0;
+            (visible, FrameSearch::Whole)
+        };
+        self.in_crop = found.iter().map(cuboid_of).collect();
+        (found, searched)
+    }
+}
+
+/// Two cuboids side by side 3 m ahead; the wearer sidesteps past them. Cuboid 2 comes
+/// into view (within range) while the turret holds cuboid 1, and later the tracker hands
+/// over to it while cuboid 1 stays in view (22° apart). A region-of-interest detector
+/// without the full-frame schedule keeps finding cuboid 1 in its crop and never shows
+/// cuboid 2, which the turret aims at after the hand-over. That is no evidence that
+/// cuboid 2 is missing (the review's defect: frames searched only in a crop counted as
+/// if searched whole); and with the schedule cuboid 2 is found within 3 frames of
+/// coming into view.
+#[test]
+fn a_face_outside_the_detectors_crop_is_not_missing() {
+    let db = db_of(vec![cuboid(1, 3.0, 0.6), cuboid(2, 3.0, -0.6)]);
+    let camera = Camera::new(db.clone(), helmet());
+    let walk = |t: f64| pose2(0.0, 3.0 - 0.4 * t, 0.0);
+    let duration_s = 13.0;
+    // The tracker, its frames, and per frame whether cuboid 2 was in view and found.
+    let go = |every: u32, searched_as_whole: bool| {
+        let mut tracker = MarkerTracker::new(db.clone(), helmet(), TrackerConfig::default());
+        let mut roi = RoiDetector::new(every);
+        let mut in_view_2 = Vec::new();
+        let mut found_2 = Vec::new();
+        let of_2 = |obs: &[FaceObservation]| obs.iter().any(|o| o.aruco_id / 10 == 2);
+        let frames = run_searched(
+            &mut tracker,
+            &camera,
+            walk,
+            duration_s,
+            &mut Noise::new(4, 0.0),
+            |_| false,
+            |visible| {
+                in_view_2.push(of_2(&visible));
+                let (found, searched) = roi.detect(visible);
+                found_2.push(of_2(&found));
+                let searched = if searched_as_whole {
+                    FrameSearch::Whole
+                } else {
+                    searched
+                };
+                (found, searched)
+            },
+        );
+        (tracker, frames, in_view_2, found_2)
+    };
+    let handed_over_to_2 = |frames: &[Frame]| {
+        frames
+            .iter()
+            .position(|f| {
+                f.out.flags.handed_over
+                    && matches!(f.out.status, TrackerStatus::Tracking { cuboid: 2 })
+            })
+            .expect("no hand-over to cuboid 2")
+    };
+
+    // The control: the same crops taken for whole frames report cuboid 2 missing.
+    let (tracker, frames, in_view_2, _) = go(u32::MAX, true);
+    let entered = in_view_2.iter().position(|&v| v).expect("never in view");
+    let h = handed_over_to_2(&frames);
+    println!(
+        "cuboid 2 in view from y = {:.2} m, hand-over at y = {:.2} m; crops taken as whole \
+         frames: missing {:?}",
+        frames[entered].truth.translation.y,
+        frames[h].truth.translation.y,
+        tracker.missing()
+    );
+    assert!(entered > 0 && entered < h, "{entered} {h}");
+    assert!(
+        tracker.missing().iter().any(|m| m.cuboid == 2),
+        "the scenario does not exercise the missing check: {:?}",
+        tracker.missing()
+    );
+
+    // Crops said to be crops: never missing, though the crop never shows cuboid 2.
+    let (tracker, frames, _, found_2) = go(u32::MAX, false);
+    handed_over_to_2(&frames);
+    assert!(
+        !found_2.iter().any(|&f| f),
+        "the crop-only detector found cuboid 2"
+    );
+    assert!(tracker.missing().is_empty(), "{:?}", tracker.missing());
+    assert!(frames.iter().all(|f| f.out.flags.new_missing.is_empty()));
+
+    // With the schedule (every 4th frame whole): cuboid 2 is found within 3 frames of
+    // coming into view and kept in the crop; nothing is missing; the tracker ends on it.
+    let (tracker, frames, in_view_2, found_2) = go(4, false);
+    let entered = in_view_2.iter().position(|&v| v).expect("never in view");
+    let found = found_2
+        .iter()
+        .position(|&f| f)
+        .expect("cuboid 2 never found");
+    println!(
+        "with the schedule: cuboid 2 found {} frames after it came into view",
+        found - entered
+    );
+    assert!(found - entered <= 3, "{} frames", found - entered);
+    assert!(tracker.missing().is_empty(), "{:?}", tracker.missing());
+    let h = handed_over_to_2(&frames);
+    assert!(found < h);
+    assert!(
+        matches!(
+            frames.last().map(|f| f.out.status),
+            Some(TrackerStatus::Tracking { cuboid: 2 })
+        ),
+        "{:?}",
+        frames.last().map(|f| f.out.status)
+    );
+    for f in &frames {
+        if let Some(p) = f.out.pose {
+            assert!(err_m(&p.world_from_base, &walk(p.stamp_s)) < 0.2);
+        }
+    }
 }
 
 #[test]
