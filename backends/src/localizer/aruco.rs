@@ -8,8 +8,11 @@
 //! 2. grabs a frame (a camera that delivers nothing within its stall timeout is
 //!    reported as searching, never as a pose);
 //! 3. detects the faces (`vision::detect`: adaptive corner refinement, region of
-//!    interest, both IPPE solutions) and resolves the planar ambiguity of each against
-//!    what the marker database and the tracker's last pose predict;
+//!    interest with the full frame searched every `full_frame_every_frames` frames,
+//!    both IPPE solutions) and resolves the planar ambiguity of each against what the
+//!    marker database and the tracker's last pose predict; the tracker is told whether
+//!    the whole frame was searched, as only then does a face not seen count towards it
+//!    being missing;
 //! 4. hands the observations to the [`MarkerTracker`](crate::tracker::MarkerTracker) (nearest marker with the 20 cm
 //!    hysteresis, constant-velocity Kalman filter with outlier gating, sweep when lost,
 //!    suspect faces excluded);
@@ -39,11 +42,21 @@
 //! Opening takes the marker database from the [`OpenContext`](crate::OpenContext) (the
 //! map bundle's markers), never from the simulated world.
 
+use std::num::NonZeroU32;
+
 use serde::{Deserialize, Serialize};
 
 use crate::camera::CameraConfig;
 use crate::tracker::TrackerConfig;
 use crate::turret::TurretConfig;
+
+/// The default of [`ArucoConfig::full_frame_every_frames`]: the detector's
+/// (`vision::DEFAULT_FULL_FRAME_EVERY_FRAMES`), repeated because this configuration
+/// exists in builds without OpenCV; a test checks that the two agree.
+const FULL_FRAME_EVERY_FRAMES: NonZeroU32 = match NonZeroU32::new(4) {
+    Some(n) => n,
+    None => NonZeroU32::MIN,
+};
 
 /// Settings of the `aruco` localizer: `[localizer] backend = "aruco"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -55,6 +68,11 @@ pub struct ArucoConfig {
     pub turret: TurretConfig,
     /// Search the region around the previous detections first (much faster).
     pub roi: bool,
+    /// In ROI mode, every this-many-th frame is searched whole even while the crop
+    /// finds markers, so that a marker coming into view outside the crop (the nearer
+    /// cuboid of a hand-over) is found within this many frames minus one (default 4:
+    /// 0.2 s at 15 Hz; see `vision::RoiConfig` for why). 1: every frame whole.
+    pub full_frame_every_frames: NonZeroU32,
     /// The marker tracker (`[localizer.tracker]`).
     pub tracker: TrackerConfig,
 }
@@ -65,6 +83,7 @@ impl Default for ArucoConfig {
             camera: CameraConfig::default(),
             turret: TurretConfig::default(),
             roi: true,
+            full_frame_every_frames: FULL_FRAME_EVERY_FRAMES,
             tracker: TrackerConfig::default(),
         }
     }
@@ -194,7 +213,10 @@ mod real {
             let dictionary = markers.dictionary.parse()?;
             let mut detector_cfg = DetectorConfig::new(dictionary, markers.marker_length_m);
             if config.roi {
-                detector_cfg.roi = Some(RoiConfig::default());
+                detector_cfg.roi = Some(RoiConfig {
+                    full_frame_every_frames: config.full_frame_every_frames,
+                    ..RoiConfig::default()
+                });
             }
             let detector = Detector::new(detector_cfg, &intrinsics)?;
             let turret = config.turret.open(ctx)?;
@@ -436,6 +458,18 @@ mod tests {
             base_from_turret: Pose3::translation(0.0, 0.0, 1.75),
             camera_offset_m: Vector3::new(0.03, 0.0, 0.05),
         }
+    }
+
+    #[test]
+    fn the_configured_schedule_defaults_to_the_detectors() {
+        assert_eq!(
+            ArucoConfig::default().full_frame_every_frames,
+            crate::vision::DEFAULT_FULL_FRAME_EVERY_FRAMES
+        );
+        assert_eq!(
+            ArucoConfig::default().full_frame_every_frames,
+            RoiConfig::default().full_frame_every_frames
+        );
     }
 
     #[test]

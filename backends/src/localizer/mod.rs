@@ -343,6 +343,18 @@ mod tests {
             (&a.camera, a.roi),
             (&crate::camera::CameraConfig::Sim(Default::default()), false)
         );
+        assert_eq!(a.full_frame_every_frames.get(), 4);
+        let c: LocalizerConfig =
+            serde_json::from_str(r#"{"backend":"aruco","full_frame_every_frames":1}"#).unwrap();
+        let LocalizerConfig::Aruco(a) = c else {
+            panic!("not aruco")
+        };
+        assert_eq!(a.full_frame_every_frames.get(), 1);
+        let err = serde_json::from_str::<LocalizerConfig>(
+            r#"{"backend":"aruco","full_frame_every_frames":0}"#,
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("nonzero"), "{err}");
         let c: LocalizerConfig =
             serde_json::from_str(r#"{"backend":"sim","latency_s":0.2}"#).unwrap();
         let LocalizerConfig::Sim(s) = c else {
