@@ -1,10 +1,24 @@
-//! Benchmark of ArUco detection + pose on a 1920×1080 grey frame: OpenCV 4.6's default
-//! parameters on the full frame against our pipeline (adaptive corner refinement, with
-//! and without region-of-interest tracking, and ArUco3 fast mode).
+//! Benchmark of ArUco detection + pose on 1920×1080 grey frames: OpenCV 4.6's default
+//! parameters on the full frame against our pipeline (adaptive corner refinement, and
+//! ArUco3 fast mode), in three ways of searching:
 //!
-//! The frame: OpenCV's ArUco sample `image-test.png` (whose ARUCO_ORIGINAL markers are
-//! clutter for DICT_4X4_50) stretched to 1920×1080, with one DICT_4X4_50 marker of
-//! 160 px pasted in; a flat grey frame when the sample is absent.
+//! - `full_frame_*`: the whole frame every frame;
+//! - `roi_best_case_*`: only the crop around the previous detections, every frame (the
+//!   full-frame schedule off) — a best case that never finds a marker coming into view
+//!   outside the crop;
+//! - `roi_schedule_*`: the crop, and the whole frame every 4th frame (the default
+//!   `full_frame_every_frames`) — **the realistic figure**. Timed over whole periods of
+//!   the schedule (one full-frame search and three crops), reported per frame.
+//!
+//! Each on the same two frames:
+//! - `aruco_1080p`: OpenCV's ArUco sample `image-test.png` (whose ARUCO_ORIGINAL
+//!   markers are clutter for DICT_4X4_50) stretched to 1920×1080, with one DICT_4X4_50
+//!   marker of 160 px pasted in; a flat grey frame when the sample is absent.
+//! - `aruco_1080p_rendered`: the sim camera's rendered frame (`sim::camera::render_frame`:
+//!   textured background, blur, noise) of two cuboids' faces, 20 cm markers at 3 m and
+//!   2 m, 700 px apart: the tracked marker and a nearer one. The crop is the box around
+//!   every marker found plus half its larger side on each side, so here it covers about
+//!   three quarters of the frame.
 //!
 //! The `mosse` group times [`MosseBridge`] on the same frame and on a copy shifted by
 //! (3, 1) px (the turret panning), with the marker's true corners.
@@ -17,10 +31,12 @@
 )]
 
 use std::hint::black_box;
+use std::num::NonZeroU32;
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use waymark_backends::sim::camera::{RenderConfig, render_frame};
 use waymark_backends::vision::mosse::{MosseBridge, MosseConfig};
 use waymark_backends::vision::opencv::core::{
     self, Mat, Point2f, Point3f, Rect, Scalar, Size, Vector,
@@ -28,8 +44,11 @@ use waymark_backends::vision::opencv::core::{
 use waymark_backends::vision::opencv::prelude::*;
 use waymark_backends::vision::opencv::{aruco, calib3d, imgcodecs, imgproc};
 use waymark_backends::vision::{
-    Aruco3, Detector, DetectorConfig, Dictionary, Intrinsics, RoiConfig,
+    Aruco3, DEFAULT_FULL_FRAME_EVERY_FRAMES, Detector, DetectorConfig, Dictionary, Intrinsics,
+    RoiConfig,
 };
+use waymark_maps::markers::{Cuboid, Face, MarkerDb};
+use waymark_maps::pose::Pose3;
 
 const W: i32 = 1920;
 const H: i32 = 1080;
@@ -82,9 +101,67 @@ fn frame() -> Mat {
     blurred
 }
 
+/// The sim camera's rendered 1080p frame of two 20 cm markers (ids 7 and 3), 3 m
+/// ahead 0.6 m to the left and 2 m ahead 0.6 m to the right, each facing the camera.
+fn rendered_frame(intrinsics: &Intrinsics) -> Mat {
+    let db = MarkerDb {
+        dictionary: "DICT_4X4_50".into(),
+        marker_length_m: 0.20,
+        cuboids: [(7, 3.0, 0.6), (3, 2.0, -0.6)]
+            .into_iter()
+            .map(|(id, x, y)| Cuboid {
+                id,
+                position: nalgebra::Point3::new(x, y, 1.8),
+                half_depth_m: 0.125,
+                faces: vec![Face {
+                    aruco_id: id,
+                    normal_yaw_rad: std::f64::consts::PI,
+                }],
+            })
+            .collect(),
+        id_reuse_separation_m: None,
+    };
+    // Looking along +x: optical x = −y (right), y = −z (down), z = +x (forward).
+    let r = nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+    let world_from_camera = Pose3::from_parts(
+        nalgebra::Translation3::new(0.0, 0.0, 1.8),
+        nalgebra::UnitQuaternion::from_rotation_matrix(
+            &nalgebra::Rotation3::from_matrix_unchecked(r),
+        ),
+    );
+    render_frame(
+        &db,
+        &world_from_camera,
+        intrinsics,
+        &RenderConfig::default(),
+    )
+    .unwrap()
+}
+
 fn bench(c: &mut Criterion) {
-    let img = frame();
     let intrinsics = Intrinsics::pinhole(1400.0, 1400.0, 960.0, 540.0);
+    let sample = frame();
+    let rendered = rendered_frame(&intrinsics);
+    // The 4.6 defaults find the sample's marker, and lose the rendered frame's 1.25×
+    // prints between 1 and 4 m (see `sim::camera`); they are timed all the same.
+    for (group, img, markers, by_defaults) in [
+        ("aruco_1080p", &sample, 1, 1),
+        ("aruco_1080p_rendered", &rendered, 2, 0),
+    ] {
+        bench_frame(c, group, img, (markers, by_defaults), &intrinsics);
+    }
+}
+
+/// The search modes on one frame, which shows `markers.0` markers to our detector and
+/// `markers.1` to OpenCV's defaults.
+fn bench_frame(
+    c: &mut Criterion,
+    group: &str,
+    img: &Mat,
+    markers: (usize, usize),
+    intrinsics: &Intrinsics,
+) {
+    let (markers, by_defaults) = markers;
     let k = intrinsics.camera_matrix_mat().unwrap();
     let len_m = 0.20;
 
@@ -102,7 +179,7 @@ fn bench(c: &mut Criterion) {
         let mut corners = Vector::<Vector<Point2f>>::new();
         let mut ids = Vector::<i32>::new();
         let mut rejected = Vector::<Vector<Point2f>>::new();
-        aruco::detect_markers(&img, &dict, &mut corners, &mut ids, &params, &mut rejected).unwrap();
+        aruco::detect_markers(img, &dict, &mut corners, &mut ids, &params, &mut rejected).unwrap();
         let mut poses = 0;
         for q in corners.iter() {
             let (mut r, mut t) = (Mat::default(), Mat::default());
@@ -119,48 +196,72 @@ fn bench(c: &mut Criterion) {
             .unwrap();
             poses += 1;
         }
-        assert_eq!(ids.len(), 1, "the default pipeline must find the marker");
         poses
     };
-    default_pipeline();
+    assert_eq!(
+        default_pipeline(),
+        by_defaults,
+        "{group}: OpenCV's defaults"
+    );
 
-    let ours = |roi: bool, aruco3: bool| {
+    // `every`: the full-frame schedule (`None`: no ROI mode).
+    let ours = |every: Option<NonZeroU32>, aruco3: bool| {
         let mut config = DetectorConfig::new(Dictionary::Dict4x4_50, len_m);
-        config.roi = roi.then(RoiConfig::default);
+        config.roi = every.map(|full_frame_every_frames| RoiConfig {
+            full_frame_every_frames,
+            ..RoiConfig::default()
+        });
         config.aruco3 = aruco3.then_some(Aruco3 { min_side_px: 40.0 });
-        let mut d = Detector::new(config, &intrinsics).unwrap();
+        let mut d = Detector::new(config, intrinsics).unwrap();
         // Prime the region of interest with one full-frame detection.
-        assert_eq!(d.detect(&img).unwrap().len(), 1);
+        assert_eq!(d.detect(img).unwrap().len(), markers);
         d
     };
+    let schedule = DEFAULT_FULL_FRAME_EVERY_FRAMES;
+    let period = schedule.get();
 
-    let mut group = c.benchmark_group("aruco_1080p");
+    let mut group = c.benchmark_group(group);
     group
         .sample_size(20)
         .measurement_time(Duration::from_secs(6));
     group.bench_function("full_frame_opencv_default", |b| {
         b.iter(|| black_box(default_pipeline()))
     });
-    let mut full = ours(false, false);
-    group.bench_function("full_frame_adaptive", |b| {
-        b.iter(|| full.detect(black_box(&img)).unwrap())
-    });
-    let mut full3 = ours(false, true);
-    group.bench_function("full_frame_aruco3_adaptive", |b| {
-        b.iter(|| full3.detect(black_box(&img)).unwrap())
-    });
-    let mut roi = ours(true, false);
-    group.bench_function("roi_adaptive", |b| {
-        b.iter(|| {
-            let found = roi.detect(black_box(&img)).unwrap();
-            assert_eq!(found.len(), 1);
-            found
-        })
-    });
-    let mut roi3 = ours(true, true);
-    group.bench_function("roi_aruco3_adaptive", |b| {
-        b.iter(|| roi3.detect(black_box(&img)).unwrap())
-    });
+    for (name, aruco3) in [("adaptive", false), ("aruco3_adaptive", true)] {
+        let mut full = ours(None, aruco3);
+        group.bench_function(format!("full_frame_{name}"), |b| {
+            b.iter(|| {
+                let found = full.detect(black_box(img)).unwrap();
+                assert!(full.searched_full_frame());
+                found
+            })
+        });
+        let mut best = ours(Some(NonZeroU32::MAX), aruco3);
+        group.bench_function(format!("roi_best_case_{name}"), |b| {
+            b.iter(|| {
+                let found = best.detect(black_box(img)).unwrap();
+                assert!(!best.searched_full_frame());
+                found
+            })
+        });
+        // Whole periods of the schedule, so that each timed stretch holds exactly one
+        // full-frame search per `period` frames; the time reported is per frame.
+        let mut mixed = ours(Some(schedule), aruco3);
+        group.bench_function(format!("roi_schedule_every_{period}_{name}"), |b| {
+            b.iter_custom(|iters| {
+                let frames = iters * u64::from(period);
+                let mut whole = 0u64;
+                let start = Instant::now();
+                for _ in 0..frames {
+                    black_box(mixed.detect(black_box(img)).unwrap());
+                    whole += u64::from(mixed.searched_full_frame());
+                }
+                let elapsed = start.elapsed();
+                assert_eq!(whole, iters, "one full-frame search per period");
+                elapsed / period
+            })
+        });
+    }
     group.finish();
 }
 
