@@ -25,7 +25,9 @@
 //! * **Self-healing map** ([`health`]): faces seen where the database says they are not
 //!   become [`Suspect`]s and are excluded from localization until
 //!   [`MarkerTracker::confirm`] or [`MarkerTracker::accept_moved`]; a cuboid with a
-//!   suspect face is no longer chosen for the turret.
+//!   suspect face is no longer chosen for the turret. A face aimed at and not seen counts
+//!   towards [`Missing`] only in frames searched whole ([`FrameSearch`]): a
+//!   region-of-interest crop is no evidence of absence.
 //!
 //! A published pose carries the stamp of the measurement it was updated with (the
 //! camera frame's time), so its age is known; none older than `max_age_s` is ever
@@ -141,6 +143,8 @@ pub struct FrameState {
     pub turret: Option<(f64, f64)>,
     /// The frame shows nothing at all (a covered or failed lens: no contrast).
     pub blind: bool,
+    /// How much of the frame the detector searched.
+    pub searched: FrameSearch,
 }
 
 /// What the tracker is doing.
@@ -227,6 +231,21 @@ pub struct TrackerOutput {
     pub status: TrackerStatus,
     /// What happened.
     pub flags: TrackerFlags,
+}
+
+/// How much of a camera frame the detector searched: what the absence of a face from
+/// the frame's observations means.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameSearch {
+    /// The whole frame: a face that is not among the observations was not in view (or
+    /// not detectable). The only kind of frame that counts towards a face being
+    /// missing.
+    #[default]
+    Whole,
+    /// Only a crop (the detector's region of interest around the previous detections):
+    /// a face outside it may well be in view, so its absence says nothing.
+    Crop,
 }
 
 /// One usable observation, resolved against the database.
@@ -477,7 +496,8 @@ impl MarkerTracker {
     }
 
     /// Processes one camera frame at `frame_stamp_s` with the faces detected in it (the
-    /// turret taken as settled on the last command, the camera as seeing).
+    /// whole frame searched, the turret taken as settled on the last command, the camera
+    /// as seeing).
     pub fn observe(
         &mut self,
         frame_stamp_s: f64,
@@ -486,11 +506,32 @@ impl MarkerTracker {
         self.observe_frame(frame_stamp_s, observations, FrameState::default())
     }
 
+    /// [`observe`](Self::observe) for a frame of which the detector searched
+    /// `searched`: a face aimed at and not observed counts towards it being missing only
+    /// when the whole frame was searched (a region-of-interest crop shows only the
+    /// markers around the previous detections, not the cuboid a hand-over just turned
+    /// the turret to).
+    pub fn observe_searched(
+        &mut self,
+        frame_stamp_s: f64,
+        observations: &[FaceObservation],
+        searched: FrameSearch,
+    ) -> TrackerOutput {
+        self.observe_frame(
+            frame_stamp_s,
+            observations,
+            FrameState {
+                searched,
+                ..FrameState::default()
+            },
+        )
+    }
+
     /// [`MarkerTracker::observe`] with what the caller knows about the frame: a face the
     /// last command aimed at and the frame does not show counts as a miss (towards
-    /// [`Missing`]) only when the turret had reached the aim, the camera could see (a
-    /// covered lens shows nothing, which proves nothing), and the face is detectable from
-    /// the pose ([`Detection`]).
+    /// [`Missing`]) only when the whole frame was searched ([`FrameSearch`]), the turret
+    /// had reached the aim, the camera could see (a covered lens shows nothing, which
+    /// proves nothing), and the face is detectable from the pose ([`Detection`]).
     pub fn observe_frame(
         &mut self,
         frame_stamp_s: f64,
@@ -519,7 +560,8 @@ impl MarkerTracker {
                 .then(a.range_m.total_cmp(&b.range_m))
         });
 
-        // Missing faces: the last command aimed at a face that this frame does not show.
+        // Missing faces: the last command aimed at a face that this frame, searched
+        // whole, does not show.
         if let Some((cuboid, aruco_id, from, command)) = self.aimed.take() {
             let shown = observations.iter().any(|o| o.aruco_id == aruco_id);
             let settled = state.turret.is_none_or(|(pan, tilt)| {
@@ -528,6 +570,7 @@ impl MarkerTracker {
                     && (tilt - command.tilt_rad).abs() <= tol
             });
             if !shown
+                && state.searched == FrameSearch::Whole
                 && settled
                 && !state.blind
                 && self
