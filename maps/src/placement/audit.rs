@@ -498,10 +498,12 @@ fn suggest(
                 let cell = (x as usize, y as usize);
                 let d = ((dx * dx + dy * dy) as f64).sqrt() * res;
                 let c = clearance.at(cell);
+                // Range and sight here (cheap); the faces (a layout per cell) only for
+                // the candidates tried below.
                 if d <= cfg.search_radius_m
                     && grid.is_free(cell)
                     && c >= cfg.candidate_clearance_m
-                    && Suggested::new(grid, cell, cfg, marker_length_m).covers(grid, target)
+                    && covers(grid, cell, target, cfg.range_m)
                 {
                     cands.push(((d / 0.5).floor() as i64, c, d, cell));
                 }
@@ -520,8 +522,12 @@ fn suggest(
         .into_iter()
         .take(cfg.max_tries)
         .find_map(|(_, _, _, cell)| {
+            let marker = Suggested::new(grid, cell, cfg, marker_length_m);
+            if !marker.covers(grid, target) {
+                return None;
+            }
             let mut runs = ea.runs.clone();
-            runs.extend(ea.runs_from(grid, &Suggested::new(grid, cell, cfg, marker_length_m), id));
+            runs.extend(ea.runs_from(grid, &marker, id));
             runs.sort_by_key(|r| (r.a, r.b, r.id));
             let still = breaks(ea.samples.points.len(), &runs, ea.k)
                 .iter()

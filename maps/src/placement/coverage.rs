@@ -670,11 +670,11 @@ struct DiskMask {
 }
 
 impl DiskMask {
-    /// Whether the eye in cell `target` (linear index) sees the cuboid in cell `at`.
-    fn sees(&self, at: Cell, target: u32, width: usize) -> bool {
-        let (x, y) = (target as usize % width, target as usize / width);
-        let dx = x as i64 - at.0 as i64;
-        let dy = y as i64 - at.1 as i64;
+    /// Whether the eye in cell `target` sees the cuboid in cell `at`.
+    #[inline]
+    fn sees(&self, at: Cell, target: (u32, u32)) -> bool {
+        let dx = i64::from(target.0) - at.0 as i64;
+        let dy = i64::from(target.1) - at.1 as i64;
         let side = 2 * self.radius + 1;
         if dx.abs() > self.radius || dy.abs() > self.radius {
             return false;
@@ -837,6 +837,20 @@ impl<S: CoverSets> CoverageProblem<S> {
         }
         let mut vis = Visibility::with_table(grid, RayTable::new(r2));
         let mut detect = cfg.detection.enabled.then(|| FaceMasks::new(grid, cfg, r2));
+        // Target cells as (x, y), so the masks need no division per target.
+        let target_xy: Vec<(u32, u32)> = if detect.is_some() {
+            targets
+                .iter()
+                .map(|&i| {
+                    (
+                        (i as usize % grid.width) as u32,
+                        (i as usize / grid.width) as u32,
+                    )
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let mut covers = S::with_candidates(candidates.len());
         let mut buf = Vec::new();
         let mut seen = vec![false; targets.len()];
@@ -862,7 +876,7 @@ impl<S: CoverSets> CoverageProblem<S> {
                 if let Some(masks) = detect.as_mut() {
                     let c = &candidates[k as usize];
                     let mask = masks.mask_at(grid, c.position);
-                    buf.retain(|&t| mask.sees(c.cell, targets[t as usize], grid.width));
+                    buf.retain(|&t| mask.sees(c.cell, target_xy[t as usize]));
                 }
                 for &t in &buf {
                     seen[t as usize] = true;
