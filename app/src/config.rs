@@ -269,7 +269,7 @@ impl Config {
 /// meaning. `{map_store_path}` stands for the default map store's directory.
 const DEFAULT_TEMPLATE: &str = include_str!("default-config.toml");
 
-/// The complete default configuration file, annotated ([`DEFAULT_TEMPLATE`] with this
+/// The complete default configuration file, annotated (`DEFAULT_TEMPLATE` with this
 /// machine's default map store directory).
 pub fn default_file() -> String {
     let path = match default_map_store() {
