@@ -198,7 +198,12 @@ fn speech_outside_the_grammar_is_rejected_and_answered_calmly() -> R {
     assert!(h.first().is_some_and(|(_, rejected)| *rejected), "{h:?}");
     let s = said(&run);
     assert!(s.iter().any(|t| t.contains("didn't catch that")), "{s:?}");
-    assert!(run.walk.journey.arrived);
+    // After the rejection the conversation goes on: the next utterance is heard, not
+    // rejected. Not asserted: arriving. What PocketSphinx makes of the synthesized "take
+    // me to room one oh four" varies with where the endpointer cuts it ("no" in one run,
+    // "where is water" in the next, on 2026-12-21), so arrival tests the recogniser's
+    // luck, not the rejection; the conversation tests above check arrival.
+    assert!(h.get(1).is_some_and(|(_, rejected)| !*rejected), "{h:?}");
     Ok(())
 }
 
