@@ -1,6 +1,8 @@
 //! Benchmarks of the whole marker-placement preparation: EDT (clearance map), skeleton
-//! and path graph, the paper's placement plus ours ([`better::prepare`]), the lower
-//! bound ([`bound::lower_bound`]), faces, association and the hand-over audit.
+//! and path graph, the paper's placement plus ours and the lower bound
+//! ([`better::prepare`]; the bound alone: [`bound::lower_bound`]), faces, association and
+//! the hand-over audit. The cover sets and the audit use every core
+//! (`WAYMARK_THREADS=1` for one).
 //!
 //! Grids: `tuw-warehouse032` and `willow` from `../shared/data` (skipped when absent)
 //! and the 21 000 m² synthetic building. Small sample sizes: one iteration takes
@@ -63,8 +65,9 @@ fn bench(c: &mut Criterion) {
             |b| {
                 b.iter(|| {
                     let (cm, graph) = path_graph(black_box(&grid), &skel);
+                    // The bound comes with the preparation (the search's own pass).
                     let prep = better::prepare(&grid, &cm, &cfg).ok()?;
-                    let lb = bound::lower_bound(&prep.problem, &cfg);
+                    let lb = prep.bound;
                     let db =
                         faces::marker_db_for(&grid, &prep.better.markers, &FaceConfig::default())
                             .ok()?;

@@ -388,6 +388,25 @@ pub fn audit(
     markers: &MarkerDb,
     cfg: &AuditConfig,
 ) -> AuditReport {
+    audit_threads(
+        grid,
+        clearance,
+        graph,
+        markers,
+        cfg,
+        super::coverage::build_threads(),
+    )
+}
+
+/// [`audit`] on `threads` threads (at least one): the same report for any number.
+fn audit_threads(
+    grid: &OccupancyGrid,
+    clearance: &ClearanceMap,
+    graph: &PathGraph,
+    markers: &MarkerDb,
+    cfg: &AuditConfig,
+    threads: usize,
+) -> AuditReport {
     let sites = MarkerSites::new(grid, markers, cfg.range_m, &cfg.detection);
     let spacing = cfg
         .sample_spacing_m
@@ -405,70 +424,127 @@ pub fn audit(
         .map(|c| c.id)
         .max()
         .map_or(0, |m| m.wrapping_add(1));
+    // The edges are independent: each thread audits a stride of them, and the results
+    // are joined in edge order.
+    let threads = threads.min(graph.edges.len()).max(1);
+    let audit_stride = |first: usize| -> Vec<(usize, usize, Vec<HandoverGap>)> {
+        (first..graph.edges.len())
+            .step_by(threads)
+            .filter_map(|ei| {
+                audit_edge(
+                    grid,
+                    clearance,
+                    &sites,
+                    ei,
+                    &graph.edges[ei].polyline,
+                    spacing,
+                    margin,
+                    cfg,
+                    unused_id,
+                    markers,
+                )
+            })
+            .collect()
+    };
+    let mut per_edge: Vec<(usize, usize, Vec<HandoverGap>)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (1..threads)
+            .map(|first| scope.spawn(move || audit_stride(first)))
+            .collect();
+        let mut all = audit_stride(0);
+        for h in handles {
+            match h.join() {
+                Ok(part) => all.extend(part),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+        all
+    });
+    per_edge.sort_by_key(|(ei, _, _)| *ei);
     let mut report = AuditReport {
         handover_margin_m: margin,
         ..AuditReport::default()
     };
-    for (ei, edge) in graph.edges.iter().enumerate() {
-        let samples = resample(&edge.polyline, spacing);
-        if samples.points.is_empty() {
-            continue;
-        }
+    for (_, points, failures) in per_edge {
         report.checked_edges += 1;
-        report.checked_points += samples.points.len();
-        let covering: Vec<Vec<u32>> = samples
-            .points
-            .iter()
-            .map(|&p| {
-                sites
-                    .covering(grid, p)
-                    .into_iter()
-                    .map(|(id, _)| id)
-                    .collect()
-            })
-            .collect();
-        let k = ((margin / samples.step_m) - 1e-9).ceil().max(1.0) as usize;
-        let ea = EdgeAudit {
-            runs: runs_of(&covering),
-            samples,
-            k,
-        };
-        for br in ea.breaks() {
-            let step = ea.samples.step_m;
-            let mid = (br.lo + br.hi) / 2;
-            let at = if (br.lo + br.hi) % 2 == 0 {
-                ea.samples.points[mid]
-            } else {
-                nalgebra::center(&ea.samples.points[mid], &ea.samples.points[mid + 1])
-            };
-            let kind = match br.overlap {
-                None => GapKind::Uncovered,
-                Some(o) => GapKind::ShortOverlap {
-                    overlap_m: o as f64 * step,
-                },
-            };
-            report.failures.push(HandoverGap {
-                edge: ei,
-                at,
-                from_m: br.lo as f64 * step,
-                to_m: br.hi as f64 * step,
-                kind,
-                before: br.before,
-                after: br.after,
-                suggestion: suggest(
-                    grid,
-                    clearance,
-                    &ea,
-                    &br,
-                    at,
-                    cfg,
-                    unused_id,
-                    markers.marker_length_m,
-                ),
-            });
-        }
+        report.checked_points += points;
+        report.failures.extend(failures);
     }
     report
+}
+
+/// The audit of one edge: `(edge index, points checked, its gaps)`, or `None` when the
+/// edge has no sample point.
+#[allow(clippy::too_many_arguments)]
+fn audit_edge(
+    grid: &OccupancyGrid,
+    clearance: &ClearanceMap,
+    sites: &MarkerSites,
+    ei: usize,
+    polyline: &[Point2<f64>],
+    spacing: f64,
+    margin: f64,
+    cfg: &AuditConfig,
+    unused_id: u32,
+    markers: &MarkerDb,
+) -> Option<(usize, usize, Vec<HandoverGap>)> {
+    let samples = resample(polyline, spacing);
+    if samples.points.is_empty() {
+        return None;
+    }
+    let points = samples.points.len();
+    let covering: Vec<Vec<u32>> = samples
+        .points
+        .iter()
+        .map(|&p| {
+            sites
+                .covering(grid, p)
+                .into_iter()
+                .map(|(id, _)| id)
+                .collect()
+        })
+        .collect();
+    let k = ((margin / samples.step_m) - 1e-9).ceil().max(1.0) as usize;
+    let ea = EdgeAudit {
+        runs: runs_of(&covering),
+        samples,
+        k,
+    };
+    let mut failures = Vec::new();
+    for br in ea.breaks() {
+        let step = ea.samples.step_m;
+        let mid = (br.lo + br.hi) / 2;
+        let at = if (br.lo + br.hi) % 2 == 0 {
+            ea.samples.points[mid]
+        } else {
+            nalgebra::center(&ea.samples.points[mid], &ea.samples.points[mid + 1])
+        };
+        let kind = match br.overlap {
+            None => GapKind::Uncovered,
+            Some(o) => GapKind::ShortOverlap {
+                overlap_m: o as f64 * step,
+            },
+        };
+        failures.push(HandoverGap {
+            edge: ei,
+            at,
+            from_m: br.lo as f64 * step,
+            to_m: br.hi as f64 * step,
+            kind,
+            before: br.before,
+            after: br.after,
+            suggestion: suggest(
+                grid,
+                clearance,
+                &ea,
+                &br,
+                at,
+                cfg,
+                unused_id,
+                markers.marker_length_m,
+            ),
+        });
+    }
+    Some((ei, points, failures))
 }
 
 /// A lattice point near `at` whose marker closes the break.
@@ -731,6 +807,12 @@ mod tests {
         assert_eq!(db.cuboids.len(), pts.len());
         let a = associate(&grid, &graph, &db, 4.25, &Detection::paper());
         let r = audit(&grid, &cm, &graph, &db, &paper());
+        assert!(!r.failures.is_empty());
+        // The same report on one thread and on more threads than cores.
+        for threads in [1, 2, 3] {
+            let again = audit_threads(&grid, &cm, &graph, &db, &paper(), threads);
+            assert_eq!(again, r, "{threads} threads");
+        }
         assert_eq!(r.checked_edges, graph.edges.len());
         assert!(
             r.checked_points > graph.edges.len() * 5,

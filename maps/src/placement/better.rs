@@ -56,9 +56,9 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::bound;
+use super::bound::{self, BoundStats};
 use super::coverage::{CoverageProblem, candidate_at};
-use super::{Algorithm, Candidate, Placement, PlacementConfig, PlacementError, paper};
+use super::{Algorithm, Candidate, LowerBound, Placement, PlacementConfig, PlacementError, paper};
 use crate::edt::ClearanceMap;
 use crate::grid::OccupancyGrid;
 
@@ -199,6 +199,35 @@ pub fn place_report(
     )
 }
 
+/// [`place_report`] with the lower bound of the same per-region solve (see
+/// [`super::bound`]): the regions' LP relaxations and the bound's own ILPs (on the
+/// regions left open whose gap they can close, [`bound::ILP_MAX_GAP`]) share
+/// [`PlacementConfig::ilp_time_limit_s`]; the search's ILPs have [`REGION_ILP_TIME_S`]
+/// (at most the same). The bound is as valid as [`bound::lower_bound_report`]'s,
+/// computed without a second reduction and a second solve; `BoundStats::solve_s` is the
+/// time of the bound's LPs and ILPs (the search's ILPs are the search's).
+pub fn place_with_bound(
+    problem: &CoverageProblem,
+    paper_solution: Option<&[usize]>,
+    cfg: &PlacementConfig,
+) -> (Vec<usize>, BetterReport, LowerBound, BoundStats) {
+    let positions: Vec<[f64; 2]> = problem
+        .candidates
+        .iter()
+        .map(|c| [c.position.x, c.position.y])
+        .collect();
+    let s = solve_sets_bound(
+        problem.targets.len(),
+        &problem.covers,
+        &positions,
+        paper_solution,
+        cfg.range_m,
+        cfg.ilp_time_limit_s.clamp(0.0, REGION_ILP_TIME_S),
+        cfg.ilp_time_limit_s.max(0.0),
+    );
+    (s.chosen, s.report, s.bound, s.bound_stats)
+}
+
 /// Everything [`prepare`] computed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Preparation {
@@ -208,13 +237,18 @@ pub struct Preparation {
     pub better: Placement,
     /// The coverage problem of the union of candidates (for [`super::bound`]).
     pub problem: CoverageProblem,
+    /// The lower bound over the union of candidates, from the search's own per-region
+    /// solve ([`place_with_bound`]).
+    pub bound: LowerBound,
+    /// What the bound computation did.
+    pub bound_stats: BoundStats,
     /// Sizes and times.
     pub report: PreparationReport,
 }
 
 /// The whole preparation: the paper's algorithm, the dense candidates, the coverage
-/// problem of their union, and [`place`]. The result has [`Algorithm::Better`] and no
-/// lower bound (see [`super::bound::lower_bound`]).
+/// problem of their union, and [`place_with_bound`]. The result has
+/// [`Algorithm::Better`] and its lower bound.
 pub fn placement(
     grid: &OccupancyGrid,
     clearance: &ClearanceMap,
@@ -275,9 +309,11 @@ pub fn prepare(
         .filter_map(|m| index_of.get(&m.cell).copied())
         .collect();
 
-    let (chosen, report) = place_report(&problem, Some(&paper_solution), cfg);
+    let (chosen, report, bound, bound_stats) =
+        place_with_bound(&problem, Some(&paper_solution), cfg);
     let search_s = report.time_s;
-    let better = to_placement(&problem, &chosen, cfg);
+    let mut better = to_placement(&problem, &chosen, cfg);
+    better.lower_bound = Some(bound);
     let report = PreparationReport {
         better: report,
         paper_markers: paper_placement.markers.len(),
@@ -288,10 +324,14 @@ pub fn prepare(
         coverage_s,
         search_s,
     };
+    let mut paper_placement = paper_placement;
+    paper_placement.lower_bound = Some(bound);
     Ok(Preparation {
         paper: paper_placement,
         better,
         problem,
+        bound,
+        bound_stats,
         report,
     })
 }
@@ -784,6 +824,44 @@ pub(crate) fn solve_sets(
     range_m: f64,
     ilp_time_s: f64,
 ) -> (Vec<usize>, BetterReport) {
+    let s = solve_sets_bound(
+        n_targets,
+        covers,
+        positions,
+        paper_solution,
+        range_m,
+        ilp_time_s,
+        0.0,
+    );
+    (s.chosen, s.report)
+}
+
+/// What [`solve_sets_bound`] found: the search's cover and the lower bound of the same
+/// per-region solve.
+pub(crate) struct Solved {
+    /// The chosen candidates, sorted.
+    pub(crate) chosen: Vec<usize>,
+    /// What the search did.
+    pub(crate) report: BetterReport,
+    /// The lower bound: forced + the regions' bounds (packing, ⌈LP⌉, the ILP's).
+    pub(crate) bound: LowerBound,
+    /// The bound's statistics, as [`bound::lower_bound_report`] gives them.
+    pub(crate) bound_stats: BoundStats,
+}
+
+/// [`solve_sets`] with the lower bound from the same pass: every region's LP relaxation
+/// gets half a share of `lp_time_s` (smallest regions first, as in [`bound`]) before the
+/// search's ILP; then the regions left open whose gap is closable get the bound's ILP in
+/// what is left of `lp_time_s`. No second reduction, no second solve.
+pub(crate) fn solve_sets_bound(
+    n_targets: usize,
+    covers: &[Vec<u32>],
+    positions: &[[f64; 2]],
+    paper_solution: Option<&[usize]>,
+    range_m: f64,
+    ilp_time_s: f64,
+    lp_time_s: f64,
+) -> Solved {
     let t0 = Instant::now();
     let inc = Incidence::new(n_targets, covers);
     let max_d2 = (4.0 * range_m).powi(2);
@@ -796,25 +874,56 @@ pub(crate) fn solve_sets(
     let mut reduced: Vec<usize> = red.forced.clone();
     let mut regions_optimal = 0;
     let mut regions_ilp = 0;
-    let t_ilp = Instant::now();
     let n_regions = red.regions.len();
+    let mut bound_stats = BoundStats {
+        targets: n_targets,
+        coverable,
+        candidates: covers.len(),
+        nonzeros,
+        distinct_rows: red.distinct_rows,
+        forced: red.forced.len(),
+        reduced_rows: red.regions.iter().map(|r| r.rows.len()).sum(),
+        reduced_cols: red.regions.iter().map(bound::Region::ncols).sum(),
+        reduced_nonzeros: red.regions.iter().map(bound::Region::nonzeros).sum(),
+        regions: n_regions,
+        domination_capped: red.domination_capped,
+        reduce_s,
+        ..BoundStats::default()
+    };
+    if let Some(r) = red.regions.last() {
+        bound_stats.largest_region_rows = r.rows.len();
+        bound_stats.largest_region_cols = r.ncols();
+    }
+    let (mut lp_value, mut pack) = (red.forced.len() as f64, red.forced.len());
+    let (mut lp_used, mut ilp_used) = (0.0f64, 0.0f64);
+    // Per region: its bound, whether its cover is proven optimal, and the cover.
+    let mut solved: Vec<(usize, bool, Vec<usize>)> = Vec::with_capacity(n_regions);
     for (k, region) in red.regions.iter().enumerate() {
-        let left = (ilp_time_s - t_ilp.elapsed().as_secs_f64()).max(0.0);
-        let share = left / (n_regions - k) as f64;
-        let limit = if region.nonzeros() <= REGION_ILP_MAX_NONZEROS {
-            share
+        let left = |budget: f64, used: f64| (budget - used).max(0.0) / (n_regions - k) as f64;
+        let ilp_limit = if region.nonzeros() <= REGION_ILP_MAX_NONZEROS {
+            left(ilp_time_s, ilp_used)
         } else {
             0.0
         };
-        let r = bound::solve_region(&region.rows, region.ncols(), limit, false);
+        // Half of the bound's share for the LP, as in `bound`: the rest is for the
+        // bound's ILPs below.
+        let r = bound::solve_region(
+            &region.rows,
+            region.ncols(),
+            0.5 * left(lp_time_s, lp_used),
+            ilp_limit,
+        );
+        lp_used += r.lp_s;
+        ilp_used += r.ilp_s;
+        lp_value += r.lp;
+        pack += r.packing;
         // Only a proven optimum is taken from the solver: an incumbent cut off by the
         // clock would make the result depend on the machine's speed.
-        let local = if r.optimal {
-            regions_optimal += 1;
+        if r.optimal {
             if r.ilp_used {
                 regions_ilp += 1;
             }
-            r.cover
+            solved.push((r.lower, true, r.cover));
         } else {
             let rcovers = region.covers();
             let rinc = Incidence::new(region.rows.len(), &rcovers);
@@ -824,12 +933,53 @@ pub(crate) fn solve_sets(
                 .map(|&c| positions.get(c as usize).copied().unwrap_or([0.0, 0.0]))
                 .collect();
             let budget = region_budget(region.nonzeros());
-            search(region.rows.len(), &rcovers, &rinc, &rpos, max_d2, budget).chosen
-        };
+            let local = search(region.rows.len(), &rcovers, &rinc, &rpos, max_d2, budget).chosen;
+            solved.push((r.lower, false, local));
+        }
+    }
+    // The bound's own ILPs: the regions left open whose gap the ILP can close share what
+    // is left of the bound's budget (`lp_time_s`), warm-started with the search's cover.
+    // A region proven optimal here gives its optimal cover to the search too.
+    let open: Vec<usize> = (0..n_regions)
+        .filter(|&k| !solved[k].1 && bound::gap_closable(solved[k].0, solved[k].2.len()))
+        .collect();
+    let mut bound_ilp_used = 0.0f64;
+    for (i, &k) in open.iter().enumerate() {
+        let left = (lp_time_s - lp_used - bound_ilp_used).max(0.0) / (open.len() - i) as f64;
+        let region = &red.regions[k];
+        let (lower, _, cover) = &solved[k];
+        let t = Instant::now();
+        let tightened = bound::tighten_region(&region.rows, region.ncols(), cover, *lower, left);
+        bound_ilp_used += t.elapsed().as_secs_f64();
+        if let Some((lower, optimal, cover)) = tightened {
+            if optimal {
+                regions_ilp += 1;
+            }
+            solved[k] = (lower, optimal, cover);
+        }
+    }
+    let mut lower = red.forced.len();
+    for ((region_lower, optimal, local), region) in solved.iter().zip(&red.regions) {
+        lower += region_lower;
+        if *optimal {
+            regions_optimal += 1;
+        }
         reduced.extend(local.iter().map(|&j| region.cols[j] as usize));
     }
+    let lp_used = lp_used + bound_ilp_used;
     let reduced_complete = complete_cover(n_targets, covers, &inc, &mut reduced);
     let proven_optimal = regions_optimal == n_regions && reduced_complete;
+    bound_stats.regions_optimal = regions_optimal;
+    bound_stats.packing = pack;
+    bound_stats.upper = reduced.len();
+    bound_stats.cover_repaired = !reduced_complete;
+    bound_stats.solve_s = lp_used;
+    let lower = lower.min(reduced.len());
+    let bound = LowerBound {
+        markers: lower,
+        optimal: proven_optimal && lower == reduced.len(),
+        lp_value,
+    };
     let mut best = reduced;
     let reduced_n = best.len();
     let mut winner = Winner::Reduced;
@@ -878,7 +1028,13 @@ pub(crate) fn solve_sets(
         reduce_s,
         time_s: t0.elapsed().as_secs_f64(),
     };
-    (best, report)
+    bound_stats.total_s = reduce_s + lp_used;
+    Solved {
+        chosen: best,
+        report,
+        bound,
+        bound_stats,
+    }
 }
 
 /// True when `chosen` covers every target that some candidate covers.

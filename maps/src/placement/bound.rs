@@ -20,8 +20,12 @@
 //! components of rows joined by shared candidates, union-find), solved separately, the
 //! smallest first. Each region gets the remaining time divided by the regions left
 //! (from [`PlacementConfig::ilp_time_limit_s`]): the LP relaxation first, then the ILP
-//! warm-started with a greedy cover (microlp's own deadline stops it). Per region the
-//! bound is the largest of
+//! warm-started with a greedy cover (microlp's own deadline stops it) — unless the LP
+//! left a gap to the greedy cover larger than [`ILP_MAX_GAP`] markers (and
+//! [`ILP_MAX_GAP_FRACTION`] of the bound), which the ILP does not close in seconds.
+//! [`super::better`] runs the same per-region solve once for its search and for this
+//! bound ([`super::better::prepare`] returns both). Per region the bound is the largest
+//! of
 //! - a **packing** bound: rows no two of which share a candidate (greedy, rarest first)
 //!   each need their own marker;
 //! - `⌈LP⌉`, and microlp's best proven bound when the ILP ran out of time;
@@ -485,6 +489,10 @@ pub(crate) struct RegionResult {
     pub(crate) cover: Vec<usize>,
     /// True when the ILP ran and returned a valid incumbent.
     pub(crate) ilp_used: bool,
+    /// Seconds in the LP relaxation.
+    pub(crate) lp_s: f64,
+    /// Seconds in the ILP.
+    pub(crate) ilp_s: f64,
 }
 
 /// True when the local columns `chosen` hit every row.
@@ -573,14 +581,32 @@ fn ceil_lp(v: f64) -> usize {
     }
 }
 
-/// Solves one region within `limit_s` seconds: packing, greedy + prune, then (when
-/// `with_lp`) the LP relaxation in half the time, then the ILP warm-started with the
-/// greedy cover in the time left (`limit_s = 0` skips the solver entirely).
+/// The ILP is skipped when the gap between the greedy cover and the LP's bound is more
+/// than this many markers and more than [`ILP_MAX_GAP_FRACTION`] of the bound: the
+/// solver's branch and bound does not close gaps of that size in seconds (measured on
+/// the 21 000 m² synthetic building under the detectability model: a gap of about 170 in
+/// the largest region, and 20 s of ILP raised its bound by one marker), so its time is
+/// better left to the rest.
+pub const ILP_MAX_GAP: usize = 16;
+
+/// See [`ILP_MAX_GAP`].
+pub const ILP_MAX_GAP_FRACTION: f64 = 0.02;
+
+/// Whether the ILP can be expected to close the gap between `lower` and `upper`.
+pub(crate) fn gap_closable(lower: usize, upper: usize) -> bool {
+    let gap = upper.saturating_sub(lower);
+    gap <= ILP_MAX_GAP || (gap as f64) <= ILP_MAX_GAP_FRACTION * lower as f64
+}
+
+/// Solves one region: packing, greedy + prune, then the LP relaxation within
+/// `lp_limit_s` seconds (`0` skips it), then — unless the LP left a gap too large to
+/// close ([`ILP_MAX_GAP`]) — the ILP warm-started with the greedy cover within `ilp_limit_s`
+/// (`0` skips it).
 pub(crate) fn solve_region(
     rows: &[Vec<u32>],
     ncols: usize,
-    limit_s: f64,
-    with_lp: bool,
+    lp_limit_s: f64,
+    ilp_limit_s: f64,
 ) -> RegionResult {
     let pack = packing(rows, ncols);
     // Greedy + prune over the region's columns.
@@ -600,36 +626,40 @@ pub(crate) fn solve_region(
             packing: pack,
             cover: start,
             ilp_used: false,
+            lp_s: 0.0,
+            ilp_s: 0.0,
         };
     }
     let t0 = Instant::now();
-    let lp = if with_lp && limit_s > 0.0 {
-        solve_lp(rows, ncols, limit_s * 0.5)
+    let lp = if lp_limit_s > 0.0 {
+        solve_lp(rows, ncols, lp_limit_s)
     } else {
         None
     };
+    let lp_s = t0.elapsed().as_secs_f64();
     let mut lower = pack.max(lp.map_or(0, ceil_lp));
     let mut cover = start;
     let mut optimal = lower >= cover.len();
     let mut ilp_used = false;
-    if !optimal {
-        let left = (limit_s - t0.elapsed().as_secs_f64()).max(0.0);
-        if left > 0.0
-            && let Some((obj, opt, bb, chosen)) = solve_ilp(rows, ncols, &cover, left)
-        {
-            let valid = covers_rows(rows, ncols, &chosen);
-            if valid && chosen.len() <= cover.len() {
-                cover = chosen;
-                ilp_used = true;
-            }
-            if opt && valid {
-                lower = lower.max(obj.round().max(0.0) as usize);
-            } else if let Some(b) = bb {
-                lower = lower.max(ceil_lp(b));
-            }
-            optimal = lower >= cover.len();
+    let t1 = Instant::now();
+    if !optimal
+        && ilp_limit_s > 0.0
+        && (lp.is_none() || gap_closable(lower, cover.len()))
+        && let Some((obj, opt, bb, chosen)) = solve_ilp(rows, ncols, &cover, ilp_limit_s)
+    {
+        let valid = covers_rows(rows, ncols, &chosen);
+        if valid && chosen.len() <= cover.len() {
+            cover = chosen;
+            ilp_used = true;
         }
+        if opt && valid {
+            lower = lower.max(obj.round().max(0.0) as usize);
+        } else if let Some(b) = bb {
+            lower = lower.max(ceil_lp(b));
+        }
+        optimal = lower >= cover.len();
     }
+    let ilp_s = t1.elapsed().as_secs_f64();
     let lower = lower.min(cover.len());
     RegionResult {
         lower,
@@ -638,7 +668,39 @@ pub(crate) fn solve_region(
         packing: pack,
         cover,
         ilp_used,
+        lp_s,
+        ilp_s,
     }
+}
+
+/// Tries to prove a region's bound up to its `cover` (local columns) with the ILP,
+/// warm-started with it, within `limit_s`: `(lower, cover proven optimal, cover)` — the
+/// ILP's incumbent when it is valid and smaller — or `None` when the ILP did not run.
+pub(crate) fn tighten_region(
+    rows: &[Vec<u32>],
+    ncols: usize,
+    cover: &[usize],
+    lower: usize,
+    limit_s: f64,
+) -> Option<(usize, bool, Vec<usize>)> {
+    if limit_s <= 0.0 || lower >= cover.len() {
+        return None;
+    }
+    let (obj, opt, bb, chosen) = solve_ilp(rows, ncols, cover, limit_s)?;
+    let valid = covers_rows(rows, ncols, &chosen);
+    let cover = if valid && chosen.len() < cover.len() {
+        chosen
+    } else {
+        cover.to_vec()
+    };
+    let mut lower = lower;
+    if opt && valid {
+        lower = lower.max(obj.round().max(0.0) as usize);
+    } else if let Some(b) = bb {
+        lower = lower.max(ceil_lp(b));
+    }
+    let lower = lower.min(cover.len());
+    Some((lower, lower >= cover.len(), cover))
 }
 
 /// The bound on a raw set system (`covers[c]`: sorted targets `< n_targets` of candidate
@@ -693,7 +755,7 @@ pub(crate) fn bound_cover_sets(
     for (k, region) in red.regions.iter().enumerate() {
         let left = (time_limit_s - t1.elapsed().as_secs_f64()).max(0.0);
         let share = left / (n_regions - k) as f64;
-        let r = solve_region(&region.rows, region.ncols(), share, true);
+        let r = solve_region(&region.rows, region.ncols(), share * 0.5, share * 0.5);
         lower += r.lower;
         lp += r.lp;
         pack += r.packing;
@@ -785,7 +847,7 @@ mod tests {
                 .map(|t| inc.of(t).to_vec())
                 .filter(|r| !r.is_empty())
                 .collect();
-            let r = solve_region(&rows, m, 10.0, true);
+            let r = solve_region(&rows, m, 5.0, 5.0);
             assert!(r.optimal);
             assert_eq!(r.lower, opt, "unreduced, seed {seed}");
             if let Some(v) = solve_lp(&rows, m, 10.0) {
@@ -900,5 +962,55 @@ mod tests {
             assert!(st.upper >= lb.markers);
             assert!(lb.lp_value <= sol.len() as f64 + 1e-6);
         }
+    }
+
+    #[test]
+    fn the_search_pass_bounds_like_the_standalone_bound() {
+        use super::super::better::solve_sets_bound;
+        // Small systems: the bound of the search's own pass is the optimum when it says
+        // so, never above it, and its LP value is below it too.
+        for seed in 300..340 {
+            let (n, m) = (25, 8 + (seed as usize % 8));
+            let covers = random_small(n, m, 0.2, seed);
+            let opt = brute_force(n, &covers);
+            let pos = vec![[0.0, 0.0]; m];
+            let s = solve_sets_bound(n, &covers, &pos, None, 1.0, 2.0, 2.0);
+            assert!(s.bound.markers <= opt, "seed {seed}: {:?}", s.bound);
+            assert!(s.bound.lp_value <= opt as f64 + 1e-6, "seed {seed}");
+            assert_eq!(s.chosen.len(), opt, "seed {seed}");
+            assert!(s.bound.optimal, "seed {seed}: {:?}", s.bound_stats);
+            assert_eq!(s.bound.markers, opt, "seed {seed}");
+        }
+        // Geometric instances: the same reduction and LP as the standalone computation
+        // (whose ILP has more time: its bound may be higher, never lower than the LP's),
+        // below the search's cover and the optimum.
+        for seed in 0..4 {
+            let (n, covers, pos) = geometric(30, 30, 300, 5.0, true, seed);
+            let s = solve_sets_bound(n, &covers, &pos, None, 5.0, 2.0, 5.0);
+            let (lb, st) = bound_sets(n, &covers, 5.0);
+            assert!(s.bound.markers <= s.chosen.len(), "seed {seed}");
+            assert!(
+                (s.bound.lp_value - lb.lp_value).abs() < 1e-6,
+                "seed {seed}: {:?} {lb:?}",
+                s.bound
+            );
+            assert!(s.bound.markers >= ceil_lp(s.bound.lp_value), "seed {seed}");
+            if lb.optimal {
+                assert!(s.bound.markers <= lb.markers, "seed {seed}: {st:?}");
+            }
+            assert_eq!(s.bound_stats.forced, st.forced);
+            assert_eq!(s.bound_stats.regions, st.regions);
+            assert_eq!(s.bound_stats.reduced_nonzeros, st.reduced_nonzeros);
+        }
+    }
+
+    #[test]
+    fn the_ilp_is_skipped_only_for_gaps_it_cannot_close() {
+        assert!(gap_closable(100, 100));
+        assert!(gap_closable(100, 100 + ILP_MAX_GAP));
+        assert!(!gap_closable(100, 101 + ILP_MAX_GAP));
+        // Large regions: a relative gap.
+        assert!(gap_closable(10_000, 10_150));
+        assert!(!gap_closable(1000, 1170));
     }
 }

@@ -557,6 +557,31 @@ impl<'g> Visibility<'g> {
     }
 }
 
+impl Visibility<'_> {
+    /// [`Visibility::emit`] restricted to the window cells where `seen` (indexed as the
+    /// window, side `2 · radius + 1` of the table) is true.
+    fn emit_where(&self, k: usize, seen: &[bool], mut f: impl FnMut(usize)) {
+        let Some(&(x, y)) = self.batch.get(k) else {
+            return;
+        };
+        let g = self.grid;
+        let t = &self.table;
+        let (w, h) = (g.width as i64, g.height as i64);
+        if x as i64 >= w || y as i64 >= h || seen.len() != self.vis.len() {
+            return;
+        }
+        for (first, win_start, len) in disk_rows(t, w, h, (x, y)) {
+            let row = &self.vis[win_start..win_start + len];
+            let keep = &seen[win_start..win_start + len];
+            for (i, (&m, &s)) in row.iter().zip(keep).enumerate() {
+                if s && (m >> k) & 1 != 0 {
+                    f(first + i);
+                }
+            }
+        }
+    }
+}
+
 /// The rows of the disk around a candidate cell `(x, y)` (inside a `w × h` grid),
 /// clipped to the grid: `(linear index of the row's first grid cell, its index in the
 /// candidate's window, cells in the row)`. The one place where disk rows meet the grid,
@@ -611,6 +636,23 @@ fn push_targets(vis: &Visibility<'_>, k: usize, target_of_cell: &[u32], out: &mu
     debug_assert!(out[start..].windows(2).all(|w| w[0] < w[1]));
 }
 
+/// [`push_targets`] keeping only the targets whose offset from the candidate the
+/// detectability mask accepts.
+fn push_targets_where(
+    vis: &Visibility<'_>,
+    k: usize,
+    mask: &DiskMask,
+    target_of_cell: &[u32],
+    out: &mut Vec<u32>,
+) {
+    vis.emit_where(k, &mask.seen, |c| {
+        let t = target_of_cell[c];
+        if t != u32::MAX {
+            out.push(t);
+        }
+    });
+}
+
 /// The target cells of a grid: free cells with at least `cfg.target_clearance_m`
 /// clearance, as sorted linear indices.
 pub fn target_cells(
@@ -663,24 +705,10 @@ struct FaceMasks {
     masks: Vec<(Vec<u64>, DiskMask)>,
 }
 
-/// Which offsets of a disk of radius `radius` cells see a layout.
+/// Which offsets of the visibility window (radius `⌊√r2⌋` cells, indexed as the
+/// [`RayTable`]'s window: `(dy + r) · side + dx + r`) see a layout.
 struct DiskMask {
-    radius: i64,
     seen: Vec<bool>,
-}
-
-impl DiskMask {
-    /// Whether the eye in cell `target` sees the cuboid in cell `at`.
-    #[inline]
-    fn sees(&self, at: Cell, target: (u32, u32)) -> bool {
-        let dx = i64::from(target.0) - at.0 as i64;
-        let dy = i64::from(target.1) - at.1 as i64;
-        let side = 2 * self.radius + 1;
-        if dx.abs() > self.radius || dy.abs() > self.radius {
-            return false;
-        }
-        self.seen[((dy + self.radius) * side + dx + self.radius) as usize]
-    }
 }
 
 impl FaceMasks {
@@ -688,7 +716,8 @@ impl FaceMasks {
         Self {
             faces: FaceConfig::for_placement(cfg.range_m, cfg.marker_length_m()),
             detection: cfg.detection,
-            radius: (r2 as f64).sqrt().ceil() as i64,
+            // The window's radius: offsets farther out are outside the range.
+            radius: (r2.max(0) as f64).sqrt().floor() as i64,
             resolution: grid.resolution,
             masks: Vec::new(),
         }
@@ -720,11 +749,69 @@ impl FaceMasks {
                         );
                     }
                 }
-                self.masks.push((key, DiskMask { radius: r, seen }));
+                self.masks.push((key, DiskMask { seen }));
                 self.masks.len() - 1
             }
         };
         &self.masks[i].1
+    }
+}
+
+/// Batches of [`LANES`] candidates a worker computes per block of a parallel build.
+const BLOCK_BATCHES: usize = 4;
+
+/// At most this many threads build the cover sets.
+pub const MAX_BUILD_THREADS: usize = 8;
+
+/// Threads of a cover-set build: the machine's parallelism (at most
+/// [`MAX_BUILD_THREADS`]), or `WAYMARK_THREADS` when set (`1`: sequential).
+pub fn build_threads() -> usize {
+    let available = std::thread::available_parallelism().map_or(1, usize::from);
+    std::env::var("WAYMARK_THREADS")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .unwrap_or(available)
+        .clamp(1, MAX_BUILD_THREADS)
+}
+
+/// One thread's share of a cover-set build: its own visibility scratch and face masks,
+/// and the targets of the candidates of its part of a block.
+struct CoverWorker<'g> {
+    vis: Visibility<'g>,
+    masks: Option<FaceMasks>,
+    /// One set per candidate of the last part, in its order (reused between blocks).
+    bufs: Vec<Vec<u32>>,
+}
+
+impl CoverWorker<'_> {
+    /// The targets every candidate of `part` (indices into `candidates`) covers, into
+    /// `self.bufs`.
+    fn run(
+        &mut self,
+        grid: &OccupancyGrid,
+        candidates: &[Candidate],
+        part: &[u32],
+        target_of_cell: &[u32],
+    ) {
+        self.bufs.resize_with(part.len(), Vec::new);
+        self.bufs.truncate(part.len());
+        let mut cells = Vec::with_capacity(LANES);
+        for (b, chunk) in part.chunks(LANES).enumerate() {
+            cells.clear();
+            cells.extend(chunk.iter().map(|&k| candidates[k as usize].cell));
+            self.vis.compute(&cells);
+            for (lane, &k) in chunk.iter().enumerate() {
+                let buf = &mut self.bufs[b * LANES + lane];
+                buf.clear();
+                match self.masks.as_mut() {
+                    Some(masks) => {
+                        let mask = masks.mask_at(grid, candidates[k as usize].position);
+                        push_targets_where(&self.vis, lane, mask, target_of_cell, buf);
+                    }
+                    None => push_targets(&self.vis, lane, target_of_cell, buf),
+                }
+            }
+        }
     }
 }
 
@@ -788,6 +875,10 @@ impl<S: CoverSets> CoverageProblem<S> {
     /// sets, and which problems the limit refuses, are the same whatever the storage:
     /// the limit counts the bytes of the plain vectors (an upper bound for runs of at
     /// least two targets on average).
+    ///
+    /// The sets are computed on the machine's cores ([`build_threads`]: at most
+    /// [`MAX_BUILD_THREADS`], `WAYMARK_THREADS` overrides); the result does not depend on
+    /// their number.
     pub fn build_stored(
         grid: &OccupancyGrid,
         clearance: &ClearanceMap,
@@ -795,6 +886,19 @@ impl<S: CoverSets> CoverageProblem<S> {
         cfg: &PlacementConfig,
         max_bytes: u64,
     ) -> Result<Self, PlacementError> {
+        Self::build_threads(grid, clearance, candidates, cfg, max_bytes, build_threads())
+    }
+
+    /// [`CoverageProblem::build_stored`] on `threads` threads (at least one).
+    fn build_threads(
+        grid: &OccupancyGrid,
+        clearance: &ClearanceMap,
+        candidates: Vec<Candidate>,
+        cfg: &PlacementConfig,
+        max_bytes: u64,
+        threads: usize,
+    ) -> Result<Self, PlacementError> {
+        let threads = threads.max(1);
         check_grid(grid)?;
         let r2 = range_cells_sq(cfg.range_m, grid.resolution)?;
         if clearance.dist_m.len() != grid.data.len() {
@@ -835,24 +939,16 @@ impl<S: CoverSets> CoverageProblem<S> {
         for (k, &c) in targets.iter().enumerate() {
             target_of_cell[c as usize] = k as u32;
         }
-        let mut vis = Visibility::with_table(grid, RayTable::new(r2));
-        let mut detect = cfg.detection.enabled.then(|| FaceMasks::new(grid, cfg, r2));
-        // Target cells as (x, y), so the masks need no division per target.
-        let target_xy: Vec<(u32, u32)> = if detect.is_some() {
-            targets
-                .iter()
-                .map(|&i| {
-                    (
-                        (i as usize % grid.width) as u32,
-                        (i as usize / grid.width) as u32,
-                    )
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
+        let table = RayTable::new(r2);
+        let mut workers: Vec<CoverWorker<'_>> = (0..threads)
+            .map(|_| CoverWorker {
+                vis: Visibility::with_table(grid, table.clone()),
+                masks: cfg.detection.enabled.then(|| FaceMasks::new(grid, cfg, r2)),
+                bufs: Vec::new(),
+            })
+            .collect();
+        drop(table);
         let mut covers = S::with_candidates(candidates.len());
-        let mut buf = Vec::new();
         let mut seen = vec![false; targets.len()];
         let mut bytes: u64 = 0;
         // Unless the size is watched (the running total decides when to stop), the
@@ -865,37 +961,54 @@ impl<S: CoverSets> CoverageProblem<S> {
                 (y / SPATIAL_STRIP, x, y)
             });
         }
-        let mut cells = Vec::with_capacity(LANES);
-        for (b, chunk) in order.chunks(LANES).enumerate() {
-            cells.clear();
-            cells.extend(chunk.iter().map(|&k| candidates[k as usize].cell));
-            vis.compute(&cells);
-            for (lane, &k) in chunk.iter().enumerate() {
-                buf.clear();
-                push_targets(&vis, lane, &target_of_cell, &mut buf);
-                if let Some(masks) = detect.as_mut() {
-                    let c = &candidates[k as usize];
-                    let mask = masks.mask_at(grid, c.position);
-                    buf.retain(|&t| mask.sees(c.cell, target_xy[t as usize]));
+        // Blocks of BLOCK_BATCHES batches per worker, computed in parallel (one scoped
+        // thread per extra worker), then stored in order: the sets, and where a watched
+        // build stops, are the same for any number of threads.
+        let per_block = LANES * BLOCK_BATCHES * threads;
+        let mut done = 0usize;
+        for block in order.chunks(per_block) {
+            let parts: Vec<&[u32]> = block.chunks(LANES * BLOCK_BATCHES).collect();
+            let cands = &candidates[..];
+            let toc = &target_of_cell[..];
+            std::thread::scope(|scope| {
+                let mut rest = workers.iter_mut().zip(&parts);
+                let first = rest.next();
+                let handles: Vec<_> = rest
+                    .map(|(w, part)| scope.spawn(move || w.run(grid, cands, part, toc)))
+                    .collect();
+                if let Some((w, part)) = first {
+                    w.run(grid, cands, part, toc);
                 }
-                for &t in &buf {
-                    seen[t as usize] = true;
+                for h in handles {
+                    if let Err(panic) = h.join() {
+                        std::panic::resume_unwind(panic);
+                    }
                 }
-                bytes += buf.len() as u64 * 4 + 24;
-                if watch && bytes > max_bytes {
-                    // Extrapolate from the candidates done so far, never below the limit.
-                    let done = (b * LANES + lane + 1) as f64 / candidates.len() as f64;
-                    let estimated_bytes = ((bytes as f64 / done) as u64).max(max_bytes + 1);
-                    return Err(PlacementError::TooLarge {
-                        estimated_bytes,
-                        limit_bytes: max_bytes,
-                        targets: targets.len(),
-                        candidates: candidates.len(),
-                    });
+            });
+            for (w, part) in workers.iter().zip(&parts) {
+                for (&k, buf) in part.iter().zip(&w.bufs) {
+                    done += 1;
+                    for &t in buf {
+                        seen[t as usize] = true;
+                    }
+                    bytes += buf.len() as u64 * 4 + 24;
+                    if watch && bytes > max_bytes {
+                        // Extrapolate from the candidates done so far, never below the
+                        // limit.
+                        let done = done as f64 / candidates.len() as f64;
+                        let estimated_bytes = ((bytes as f64 / done) as u64).max(max_bytes + 1);
+                        return Err(PlacementError::TooLarge {
+                            estimated_bytes,
+                            limit_bytes: max_bytes,
+                            targets: targets.len(),
+                            candidates: candidates.len(),
+                        });
+                    }
+                    covers.set(k as usize, buf);
                 }
-                covers.set(k as usize, &buf);
             }
         }
+        drop(workers);
         let uncoverable = (0..targets.len() as u32)
             .filter(|&t| !seen[t as usize])
             .collect();
@@ -1070,6 +1183,49 @@ mod tests {
             detection: Detection::paper(),
             ..PlacementConfig::default()
         }
+    }
+
+    #[test]
+    fn the_sets_do_not_depend_on_the_number_of_threads() {
+        // An office with rooms, the dense lattice, the camera model on: one thread, and
+        // more threads than a block of this map fills (a short last block).
+        let g = crate::synth::office_grid(300, 200, 3);
+        let cm = clearance_map(&g);
+        let cfg = PlacementConfig::default();
+        let (cands, _) = super::super::better::dense_candidates(&g, &cm, &cfg);
+        assert!(cands.len() > 2 * LANES * BLOCK_BATCHES, "{}", cands.len());
+        let build = |threads, max_bytes| {
+            CoverageProblem::<Vec<Vec<u32>>>::build_threads(
+                &g,
+                &cm,
+                cands.clone(),
+                &cfg,
+                max_bytes,
+                threads,
+            )
+        };
+        let one = build(1, DEFAULT_MAX_COVER_BYTES).unwrap();
+        assert!(one.covers.iter().map(Vec::len).sum::<usize>() > 0);
+        for threads in [2, 3, 5] {
+            assert_eq!(
+                build(threads, DEFAULT_MAX_COVER_BYTES).unwrap(),
+                one,
+                "{threads}"
+            );
+        }
+        // A watched build stops at the same candidate with the same estimate.
+        let limit = one
+            .covers
+            .iter()
+            .map(|c| c.len() as u64 * 4 + 24)
+            .sum::<u64>()
+            / 3;
+        let refused = build(1, limit).unwrap_err();
+        assert!(
+            matches!(refused, PlacementError::TooLarge { .. }),
+            "{refused:?}"
+        );
+        assert_eq!(build(3, limit).unwrap_err(), refused);
     }
 
     #[test]

@@ -62,7 +62,10 @@ pub struct PlacementConfig {
     pub target_clearance_m: f64,
     /// Spacing of the dense candidate lattice of the better algorithm.
     pub dense_spacing_m: f64,
-    /// Time limit of the exact ILP; past it only the LP relaxation bound is reported.
+    /// Time budget of the lower bound, seconds: its LP relaxations (half of each
+    /// region's share) and its ILPs on the regions whose gap they can close, shared by
+    /// the regions smallest first. Past it only the LP (or packing) bound is reported.
+    /// The search's own ILPs have [`better::REGION_ILP_TIME_S`] (at most this).
     pub ilp_time_limit_s: f64,
     /// When the wearer's camera detects a face ([`detection`]); a cell is covered only
     /// where the cuboid's faces (their layout from [`faces::face_layout`]) are detectable.

@@ -18,7 +18,7 @@ use waymark_maps::markers::MarkerDb;
 use waymark_maps::placement::association::{self, Association, DestinationMarker, MarkerMatch};
 use waymark_maps::placement::audit::{self, AuditConfig, AuditReport, GapKind};
 use waymark_maps::placement::better::{self, BetterReport};
-use waymark_maps::placement::bound::{self, BoundStats};
+use waymark_maps::placement::bound::BoundStats;
 use waymark_maps::placement::faces::{self, FaceConfig};
 use waymark_maps::placement::print::{self, Page, PlacementSheet};
 use waymark_maps::placement::{Algorithm, CoverageProblem, LowerBound, Placement, PlacementConfig};
@@ -145,24 +145,28 @@ pub fn place_markers(
     let search_time = Duration::from_secs_f64(r.search_s);
     timings.push(("paper (Alg. 1–3)", paper_time));
     timings.push(("coverage", coverage_time));
+    // The lower bound comes from the search's own per-region solve
+    // (`better::place_with_bound`): its cost, the regions' LP relaxations and the bound's
+    // own ILPs, is inside the search's time and shown as its own row (the reduction is
+    // shared and counted in the search).
+    let bound_time = Duration::from_secs_f64(prep.bound_stats.solve_s.min(r.search_s));
+    let search_time = search_time.saturating_sub(bound_time);
     timings.push(("better (search)", search_time));
+    timings.push(("lower bound", bound_time));
     let (paper_candidates, dense_candidates) = (r.paper_candidates, r.dense_candidates);
     let better_report = r.better.clone();
     let better::Preparation {
-        paper: mut paper_placement,
-        better: mut better_placement,
+        paper: paper_placement,
+        better: better_placement,
         problem,
+        bound,
+        bound_stats,
         ..
     } = prep;
 
+    // Announced so that a caller sees every stage; the work was done in the search.
     steps.begin(Stage::LowerBound)?;
-    let t = Instant::now();
-    let (bound, bound_stats) = bound::lower_bound_report(&problem, cfg);
-    let bound_time = t.elapsed();
-    timings.push(("lower bound", bound_time));
 
-    paper_placement.lower_bound = Some(bound);
-    better_placement.lower_bound = Some(bound);
     Ok(PlacementRun {
         problem,
         paper: paper_placement,
@@ -324,7 +328,9 @@ pub fn coverage_picture<'g>(
         .enumerate()
         .map(|(i, c)| ((c.position.x.to_bits(), c.position.y.to_bits()), i))
         .collect();
-    let mut best: Vec<Option<(f64, u32)>> = vec![None; problem.targets.len()];
+    // Distances in cells from the candidate's cell (the cuboid stands at its centre):
+    // no pose transform per target and cuboid.
+    let mut best: Vec<Option<(i64, u32)>> = vec![None; problem.targets.len()];
     let mut count = vec![0u16; problem.targets.len()];
     for cub in &db.cuboids {
         let at = cub.floor_position();
@@ -333,9 +339,12 @@ pub fn coverage_picture<'g>(
             .copied()
             .or_else(|| nearest_candidate(problem, at));
         let Some(ci) = candidate else { continue };
+        let (cx, cy) = problem.candidates[ci].cell;
         for &t in &problem.covers[ci] {
             let t = t as usize;
-            let d = (problem.target_position(t) - at).norm();
+            let (x, y) = problem.target_cell(t);
+            let (dx, dy) = (x as i64 - cx as i64, y as i64 - cy as i64);
+            let d = dx * dx + dy * dy;
             count[t] = count[t].saturating_add(1);
             if best[t].is_none_or(|(bd, _)| d < bd) {
                 best[t] = Some((d, cub.id));
@@ -425,7 +434,7 @@ pub fn bound_text(bound: &LowerBound) -> String {
         format!("{} (proven optimum)", bound.markers)
     } else {
         format!(
-            "{} (LP {:.1}, ILP not finished)",
+            "{} (LP {:.1}; the optimum is not proven)",
             bound.markers, bound.lp_value
         )
     }
