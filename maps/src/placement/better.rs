@@ -951,11 +951,15 @@ pub(crate) fn solve_sets_bound(
         let t = Instant::now();
         let tightened = bound::tighten_region(&region.rows, region.ncols(), cover, *lower, left);
         bound_ilp_used += t.elapsed().as_secs_f64();
+        // As above, the solver's cover is taken only when proven optimal (the search's
+        // result must not depend on the machine's speed); its bound always counts.
         if let Some((lower, optimal, cover)) = tightened {
             if optimal {
                 regions_ilp += 1;
+                solved[k] = (lower, true, cover);
+            } else {
+                solved[k].0 = lower;
             }
-            solved[k] = (lower, optimal, cover);
         }
     }
     let mut lower = red.forced.len();

@@ -51,6 +51,8 @@
 //! times slower per candidate than batches. Tests compare it with an independent brute
 //! force on random grids and with [`line_of_sight`] on a noisy office map.
 
+use std::sync::{Arc, Mutex, PoisonError};
+
 use nalgebra::Point2;
 use thiserror::Error;
 
@@ -257,6 +259,25 @@ pub struct RayTable {
 }
 
 impl RayTable {
+    /// [`RayTable::new`], reusing the table of the last call with the same `r2`: a
+    /// preparation builds two coverage problems at one range (the paper's and the union
+    /// of candidates), a sweep two per range, and building the table is most of a small
+    /// map's coverage time. One table is kept (the most recent).
+    pub fn shared(r2: i64) -> Self {
+        static LAST: Mutex<Option<(i64, Arc<RayTable>)>> = Mutex::new(None);
+        let r2 = r2.max(0);
+        // A poisoned lock only means another build panicked; the table is still whole.
+        let mut last = LAST.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some((k, t)) = last.as_ref()
+            && *k == r2
+        {
+            return RayTable::clone(t);
+        }
+        let table = Arc::new(RayTable::new(r2));
+        *last = Some((r2, Arc::clone(&table)));
+        RayTable::clone(&table)
+    }
+
     /// The table for a disk of squared radius `r2` cells² (see [`range_cells_sq`]).
     pub fn new(r2: i64) -> Self {
         let r2 = r2.max(0);
@@ -939,7 +960,7 @@ impl<S: CoverSets> CoverageProblem<S> {
         for (k, &c) in targets.iter().enumerate() {
             target_of_cell[c as usize] = k as u32;
         }
-        let table = RayTable::new(r2);
+        let table = RayTable::shared(r2);
         let mut workers: Vec<CoverWorker<'_>> = (0..threads)
             .map(|_| CoverWorker {
                 vis: Visibility::with_table(grid, table.clone()),
