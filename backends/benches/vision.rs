@@ -36,7 +36,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use waymark_backends::sim::camera::{RenderConfig, render_frame};
+use waymark_backends::sim::camera::{RenderConfig, facing_scene, render_frame};
 use waymark_backends::vision::mosse::{MosseBridge, MosseConfig};
 use waymark_backends::vision::opencv::core::{
     self, Mat, Point2f, Point3f, Rect, Scalar, Size, Vector,
@@ -47,8 +47,6 @@ use waymark_backends::vision::{
     Aruco3, DEFAULT_FULL_FRAME_EVERY_FRAMES, Detector, DetectorConfig, Dictionary, Intrinsics,
     RoiConfig,
 };
-use waymark_maps::markers::{Cuboid, Face, MarkerDb};
-use waymark_maps::pose::Pose3;
 
 const W: i32 = 1920;
 const H: i32 = 1080;
@@ -104,31 +102,7 @@ fn frame() -> Mat {
 /// The sim camera's rendered 1080p frame of two 20 cm markers (ids 7 and 3), 3 m
 /// ahead 0.6 m to the left and 2 m ahead 0.6 m to the right, each facing the camera.
 fn rendered_frame(intrinsics: &Intrinsics) -> Mat {
-    let db = MarkerDb {
-        dictionary: "DICT_4X4_50".into(),
-        marker_length_m: 0.20,
-        cuboids: [(7, 3.0, 0.6), (3, 2.0, -0.6)]
-            .into_iter()
-            .map(|(id, x, y)| Cuboid {
-                id,
-                position: nalgebra::Point3::new(x, y, 1.8),
-                half_depth_m: 0.125,
-                faces: vec![Face {
-                    aruco_id: id,
-                    normal_yaw_rad: std::f64::consts::PI,
-                }],
-            })
-            .collect(),
-        id_reuse_separation_m: None,
-    };
-    // Looking along +x: optical x = −y (right), y = −z (down), z = +x (forward).
-    let r = nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
-    let world_from_camera = Pose3::from_parts(
-        nalgebra::Translation3::new(0.0, 0.0, 1.8),
-        nalgebra::UnitQuaternion::from_rotation_matrix(
-            &nalgebra::Rotation3::from_matrix_unchecked(r),
-        ),
-    );
+    let (db, world_from_camera) = facing_scene(&[(7, 3.0, 0.6), (3, 2.0, -0.6)], 1.8);
     render_frame(
         &db,
         &world_from_camera,

@@ -129,13 +129,26 @@ impl OccupancyGrid {
 
     /// The continuous grid coordinates (in cells) of a world point.
     pub fn to_grid_coords(&self, p: Point2<f64>) -> Vector2<f64> {
-        let local = self.world_from_grid().inverse() * p;
+        self.grid_coords_with(&self.world_from_grid().inverse(), p)
+    }
+
+    /// [`OccupancyGrid::to_grid_coords`] with the inverse of
+    /// [`OccupancyGrid::world_from_grid`] given, for loops over many points.
+    fn grid_coords_with(&self, grid_from_world: &Pose2, p: Point2<f64>) -> Vector2<f64> {
+        let local = grid_from_world * p;
         Vector2::new(local.x / self.resolution, local.y / self.resolution)
     }
 
     /// The cell that contains a world point, or `None` outside the grid.
     pub fn cell_at(&self, p: Point2<f64>) -> Option<Cell> {
-        let g = self.to_grid_coords(p);
+        self.cell_at_with(&self.world_from_grid().inverse(), p)
+    }
+
+    /// [`OccupancyGrid::cell_at`] with `grid_from_world`, the inverse of
+    /// [`OccupancyGrid::world_from_grid`], computed once by the caller (the same
+    /// arithmetic, so the same cells): for loops over many points.
+    pub fn cell_at_with(&self, grid_from_world: &Pose2, p: Point2<f64>) -> Option<Cell> {
+        let g = self.grid_coords_with(grid_from_world, p);
         if !(g.x.is_finite() && g.y.is_finite()) || g.x < 0.0 || g.y < 0.0 {
             return None;
         }

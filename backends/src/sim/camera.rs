@@ -713,6 +713,32 @@ pub fn looking_at(eye: &Point3<f64>, target: &Point3<f64>) -> Pose3 {
     )
 }
 
+/// A scene of faces turned to the camera, for the detector's tests and benches: one
+/// 20 cm face per cuboid `(id, x, y)` (id and ArUco id alike), `x` metres ahead and `y`
+/// to the left of a camera at the origin, all at `height_m`, the camera looking along
+/// world +x at that height (`DICT_4X4_50`); the database and the camera's pose.
+pub fn facing_scene(cuboids: &[(u32, f64, f64)], height_m: f64) -> (MarkerDb, Pose3) {
+    let db = MarkerDb {
+        dictionary: "DICT_4X4_50".into(),
+        marker_length_m: 0.20,
+        cuboids: cuboids
+            .iter()
+            .map(|&(id, x, y)| Cuboid {
+                id,
+                position: Point3::new(x, y, height_m),
+                half_depth_m: 0.125,
+                faces: vec![Face {
+                    aruco_id: id,
+                    normal_yaw_rad: std::f64::consts::PI,
+                }],
+            })
+            .collect(),
+        id_reuse_separation_m: None,
+    };
+    let eye = Point3::new(0.0, 0.0, height_m);
+    (db, looking_at(&eye, &Point3::new(1.0, 0.0, height_m)))
+}
+
 /// The scene of one cell: the database (one cuboid, one face) and the camera pose.
 fn accuracy_scene(cfg: &AccuracyConfig, distance_m: f64, angle_deg: f64) -> (MarkerDb, Pose3) {
     let half_depth_m = 0.125;

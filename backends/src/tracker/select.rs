@@ -81,22 +81,27 @@ mod tests {
     use nalgebra::Point3;
     use waymark_maps::markers::Cuboid;
 
-    #[test]
-    fn hysteresis_keeps_the_tracked_cuboid_until_another_is_20_cm_closer() {
-        let db = MarkerDb {
+    /// Cuboids without faces at `(id, x)` on the x axis, `z` metres high.
+    fn on_a_line(cuboids: &[(u32, f64)], z: f64) -> MarkerDb {
+        MarkerDb {
             dictionary: String::new(),
             marker_length_m: 0.2,
-            cuboids: [(1, 0.0), (2, 4.0)]
-                .into_iter()
-                .map(|(id, x)| Cuboid {
+            cuboids: cuboids
+                .iter()
+                .map(|&(id, x)| Cuboid {
                     id,
-                    position: Point3::new(x, 0.0, 2.3),
+                    position: Point3::new(x, 0.0, z),
                     half_depth_m: 0.1,
                     faces: Vec::new(),
                 })
                 .collect(),
             id_reuse_separation_m: None,
-        };
+        }
+    }
+
+    #[test]
+    fn hysteresis_keeps_the_tracked_cuboid_until_another_is_20_cm_closer() {
+        let db = on_a_line(&[(1, 0.0), (2, 4.0)], 2.3);
         let at = |x: f64, tracked| {
             choose_cuboid(&db, Point2::new(x, 0.0), tracked, 10.0, 0.2, |_| true).map(|c| c.0)
         };
@@ -114,20 +119,7 @@ mod tests {
 
     #[test]
     fn ahead_wins_over_a_nearer_cuboid_behind() {
-        let db = MarkerDb {
-            dictionary: String::new(),
-            marker_length_m: 0.2,
-            cuboids: [(1, 0.0), (2, 3.5)]
-                .into_iter()
-                .map(|(id, x)| Cuboid {
-                    id,
-                    position: Point3::new(x, 0.0, 2.5),
-                    half_depth_m: 0.1,
-                    faces: Vec::new(),
-                })
-                .collect(),
-            id_reuse_separation_m: None,
-        };
+        let db = on_a_line(&[(1, 0.0), (2, 3.5)], 2.5);
         let east = Some((0.0, 4.25));
         let west = Some((std::f64::consts::PI, 4.25));
         let at = |x: f64, ahead, tracked| {

@@ -852,31 +852,8 @@ mod tests {
     /// `(x, y)` metres ahead and to the left of a camera at the origin looking along
     /// world +x, each face turned to the camera. `seed` varies the noise.
     fn scene(cuboids: &[(u32, f64, f64)], seed: u64) -> Mat {
-        use crate::sim::camera::{RenderConfig, render_frame};
-        use waymark_maps::markers::{Cuboid, Face, MarkerDb};
-        let db = MarkerDb {
-            dictionary: "DICT_4X4_50".into(),
-            marker_length_m: 0.20,
-            cuboids: cuboids
-                .iter()
-                .map(|&(id, x, y)| Cuboid {
-                    id,
-                    position: Point3::new(x, y, 1.8),
-                    half_depth_m: 0.125,
-                    faces: vec![Face {
-                        aruco_id: id,
-                        normal_yaw_rad: std::f64::consts::PI,
-                    }],
-                })
-                .collect(),
-            id_reuse_separation_m: None,
-        };
-        // Optical x = world −y (right), y = world −z (down), z = world +x (forward).
-        let r = Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
-        let world_from_camera = Isometry3::from_parts(
-            Translation3::new(0.0, 0.0, 1.8),
-            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r)),
-        );
+        use crate::sim::camera::{RenderConfig, facing_scene, render_frame};
+        let (db, world_from_camera) = facing_scene(cuboids, 1.8);
         let cfg = RenderConfig {
             width_px: W as u32,
             height_px: H as u32,

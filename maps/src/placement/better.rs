@@ -264,7 +264,7 @@ pub fn prepare(
     cfg: &PlacementConfig,
 ) -> Result<Preparation, PlacementError> {
     let t0 = Instant::now();
-    let (paper_placement, trace) = paper::place(grid, clearance, cfg)?;
+    let (mut paper_placement, trace) = paper::place(grid, clearance, cfg)?;
     let paper_s = t0.elapsed().as_secs_f64();
 
     // The union of the paper's candidates, its markers and the dense lattice, by cell.
@@ -324,7 +324,6 @@ pub fn prepare(
         coverage_s,
         search_s,
     };
-    let mut paper_placement = paper_placement;
     paper_placement.lower_bound = Some(bound);
     Ok(Preparation {
         paper: paper_placement,
@@ -875,25 +874,7 @@ pub(crate) fn solve_sets_bound(
     let mut regions_optimal = 0;
     let mut regions_ilp = 0;
     let n_regions = red.regions.len();
-    let mut bound_stats = BoundStats {
-        targets: n_targets,
-        coverable,
-        candidates: covers.len(),
-        nonzeros,
-        distinct_rows: red.distinct_rows,
-        forced: red.forced.len(),
-        reduced_rows: red.regions.iter().map(|r| r.rows.len()).sum(),
-        reduced_cols: red.regions.iter().map(bound::Region::ncols).sum(),
-        reduced_nonzeros: red.regions.iter().map(bound::Region::nonzeros).sum(),
-        regions: n_regions,
-        domination_capped: red.domination_capped,
-        reduce_s,
-        ..BoundStats::default()
-    };
-    if let Some(r) = red.regions.last() {
-        bound_stats.largest_region_rows = r.rows.len();
-        bound_stats.largest_region_cols = r.ncols();
-    }
+    let mut bound_stats = BoundStats::of_reduction(n_targets, covers, &red, reduce_s);
     let (mut lp_value, mut pack) = (red.forced.len() as f64, red.forced.len());
     let (mut lp_used, mut ilp_used) = (0.0f64, 0.0f64);
     // Per region: its bound, whether its cover is proven optimal, and the cover.
@@ -970,14 +951,14 @@ pub(crate) fn solve_sets_bound(
         }
         reduced.extend(local.iter().map(|&j| region.cols[j] as usize));
     }
-    let lp_used = lp_used + bound_ilp_used;
+    let bound_s = lp_used + bound_ilp_used;
     let reduced_complete = complete_cover(n_targets, covers, &inc, &mut reduced);
     let proven_optimal = regions_optimal == n_regions && reduced_complete;
     bound_stats.regions_optimal = regions_optimal;
     bound_stats.packing = pack;
     bound_stats.upper = reduced.len();
     bound_stats.cover_repaired = !reduced_complete;
-    bound_stats.solve_s = lp_used;
+    bound_stats.solve_s = bound_s;
     let lower = lower.min(reduced.len());
     let bound = LowerBound {
         markers: lower,
@@ -1032,7 +1013,7 @@ pub(crate) fn solve_sets_bound(
         reduce_s,
         time_s: t0.elapsed().as_secs_f64(),
     };
-    bound_stats.total_s = reduce_s + lp_used;
+    bound_stats.total_s = reduce_s + bound_s;
     Solved {
         chosen: best,
         report,

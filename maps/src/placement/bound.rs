@@ -111,6 +111,36 @@ pub struct BoundStats {
     pub total_s: f64,
 }
 
+impl BoundStats {
+    /// The sizes of a set system (`covers`, over `n_targets` targets) and of its
+    /// reduction, which took `reduce_s` seconds; the solver's fields are left at zero.
+    pub(crate) fn of_reduction(
+        n_targets: usize,
+        covers: &[Vec<u32>],
+        red: &Reduction,
+        reduce_s: f64,
+    ) -> Self {
+        let largest = red.regions.last();
+        BoundStats {
+            targets: n_targets,
+            coverable: red.coverable,
+            candidates: covers.len(),
+            nonzeros: covers.iter().map(Vec::len).sum(),
+            distinct_rows: red.distinct_rows,
+            forced: red.forced.len(),
+            reduced_rows: red.regions.iter().map(|r| r.rows.len()).sum(),
+            reduced_cols: red.regions.iter().map(Region::ncols).sum(),
+            reduced_nonzeros: red.regions.iter().map(Region::nonzeros).sum(),
+            regions: red.regions.len(),
+            largest_region_rows: largest.map_or(0, |r| r.rows.len()),
+            largest_region_cols: largest.map_or(0, Region::ncols),
+            domination_capped: red.domination_capped,
+            reduce_s,
+            ..BoundStats::default()
+        }
+    }
+}
+
 /// The lower bound on the number of markers over the problem's candidate set.
 pub fn lower_bound(problem: &CoverageProblem, cfg: &PlacementConfig) -> LowerBound {
     lower_bound_report(problem, cfg).0
@@ -645,18 +675,13 @@ pub(crate) fn solve_region(
     if !optimal
         && ilp_limit_s > 0.0
         && (lp.is_none() || gap_closable(lower, cover.len()))
-        && let Some((obj, opt, bb, chosen)) = solve_ilp(rows, ncols, &cover, ilp_limit_s)
+        && let Some((ilp_lower, incumbent)) = run_ilp(rows, ncols, &cover, lower, ilp_limit_s)
     {
-        let valid = covers_rows(rows, ncols, &chosen);
-        if valid && chosen.len() <= cover.len() {
+        if let Some(chosen) = incumbent {
             cover = chosen;
             ilp_used = true;
         }
-        if opt && valid {
-            lower = lower.max(obj.round().max(0.0) as usize);
-        } else if let Some(b) = bb {
-            lower = lower.max(ceil_lp(b));
-        }
+        lower = ilp_lower;
         optimal = lower >= cover.len();
     }
     let ilp_s = t1.elapsed().as_secs_f64();
@@ -686,21 +711,36 @@ pub(crate) fn tighten_region(
     if limit_s <= 0.0 || lower >= cover.len() {
         return None;
     }
-    let (obj, opt, bb, chosen) = solve_ilp(rows, ncols, cover, limit_s)?;
-    let valid = covers_rows(rows, ncols, &chosen);
-    let cover = if valid && chosen.len() < cover.len() {
-        chosen
-    } else {
-        cover.to_vec()
+    let (lower, incumbent) = run_ilp(rows, ncols, cover, lower, limit_s)?;
+    let cover = match incumbent {
+        Some(chosen) if chosen.len() < cover.len() => chosen,
+        _ => cover.to_vec(),
     };
-    let mut lower = lower;
-    if opt && valid {
-        lower = lower.max(obj.round().max(0.0) as usize);
-    } else if let Some(b) = bb {
-        lower = lower.max(ceil_lp(b));
-    }
     let lower = lower.min(cover.len());
     Some((lower, lower >= cover.len(), cover))
+}
+
+/// The ILP warm-started with `cover` within `limit_s`: the bound it proves (at least
+/// `lower`: the optimum when it finished, else its best bound) and its incumbent when
+/// that is a valid cover no larger than `cover`; `None` when the solver gave nothing.
+fn run_ilp(
+    rows: &[Vec<u32>],
+    ncols: usize,
+    cover: &[usize],
+    lower: usize,
+    limit_s: f64,
+) -> Option<(usize, Option<Vec<usize>>)> {
+    let (obj, opt, bb, chosen) = solve_ilp(rows, ncols, cover, limit_s)?;
+    let valid = covers_rows(rows, ncols, &chosen);
+    let lower = if opt && valid {
+        lower.max(obj.round().max(0.0) as usize)
+    } else if let Some(b) = bb {
+        lower.max(ceil_lp(b))
+    } else {
+        lower
+    };
+    let incumbent = (valid && chosen.len() <= cover.len()).then_some(chosen);
+    Some((lower, incumbent))
 }
 
 /// The bound on a raw set system (`covers[c]`: sorted targets `< n_targets` of candidate
@@ -724,26 +764,8 @@ pub(crate) fn bound_cover_sets(
 ) -> (LowerBound, BoundStats, Vec<usize>) {
     let t0 = Instant::now();
     let inc = Incidence::new(n_targets, covers);
-    let mut stats = BoundStats {
-        targets: n_targets,
-        candidates: covers.len(),
-        nonzeros: covers.iter().map(Vec::len).sum(),
-        ..BoundStats::default()
-    };
     let red = reduce_sets(n_targets, covers, &inc, DOMINATION_WORK);
-    stats.coverable = red.coverable;
-    stats.distinct_rows = red.distinct_rows;
-    stats.forced = red.forced.len();
-    stats.domination_capped = red.domination_capped;
-    stats.reduced_rows = red.regions.iter().map(|r| r.rows.len()).sum();
-    stats.reduced_nonzeros = red.regions.iter().map(Region::nonzeros).sum();
-    stats.reduced_cols = red.regions.iter().map(Region::ncols).sum();
-    stats.regions = red.regions.len();
-    if let Some(r) = red.regions.last() {
-        stats.largest_region_rows = r.rows.len();
-        stats.largest_region_cols = r.ncols();
-    }
-    stats.reduce_s = t0.elapsed().as_secs_f64();
+    let mut stats = BoundStats::of_reduction(n_targets, covers, &red, t0.elapsed().as_secs_f64());
 
     let t1 = Instant::now();
     let mut lower = red.forced.len();

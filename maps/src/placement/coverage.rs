@@ -497,7 +497,7 @@ impl<'g> Visibility<'g> {
     /// candidate: see [`Visibility::visible_cells_batch`].
     pub fn visible_cells(&mut self, from: Cell, out: &mut Vec<u32>) {
         self.compute(&[from]);
-        self.emit(0, |i| out.push(i as u32));
+        self.emit(0, None, |i| out.push(i as u32));
     }
 
     /// Calls `f(k, cell)` with the linear index of every cell visible from `from[k]`
@@ -507,7 +507,7 @@ impl<'g> Visibility<'g> {
         for (c, chunk) in from.chunks(LANES).enumerate() {
             self.compute(chunk);
             for k in 0..chunk.len() {
-                self.emit(k, |i| f(c * LANES + k, i as u32));
+                self.emit(k, None, |i| f(c * LANES + k, i as u32));
             }
         }
     }
@@ -556,47 +556,35 @@ impl<'g> Visibility<'g> {
     }
 
     /// Calls `f` with the linear index of every cell visible from candidate `k` of the
-    /// current batch, in increasing order.
-    fn emit(&self, k: usize, mut f: impl FnMut(usize)) {
+    /// current batch, in increasing order; with `keep` (indexed as the window, side
+    /// `2 · radius + 1` of the table) only the cells where it is true.
+    fn emit(&self, k: usize, keep: Option<&[bool]>, mut f: impl FnMut(usize)) {
         let Some(&(x, y)) = self.batch.get(k) else {
             return;
         };
         let g = self.grid;
         let t = &self.table;
         let (w, h) = (g.width as i64, g.height as i64);
-        if x as i64 >= w || y as i64 >= h {
+        if x as i64 >= w || y as i64 >= h || keep.is_some_and(|m| m.len() != self.vis.len()) {
             return;
         }
         for (first, win_start, len) in disk_rows(t, w, h, (x, y)) {
             let row = &self.vis[win_start..win_start + len];
-            for (i, &m) in row.iter().enumerate() {
-                if (m >> k) & 1 != 0 {
-                    f(first + i);
+            match keep {
+                None => {
+                    for (i, &m) in row.iter().enumerate() {
+                        if (m >> k) & 1 != 0 {
+                            f(first + i);
+                        }
+                    }
                 }
-            }
-        }
-    }
-}
-
-impl Visibility<'_> {
-    /// [`Visibility::emit`] restricted to the window cells where `seen` (indexed as the
-    /// window, side `2 · radius + 1` of the table) is true.
-    fn emit_where(&self, k: usize, seen: &[bool], mut f: impl FnMut(usize)) {
-        let Some(&(x, y)) = self.batch.get(k) else {
-            return;
-        };
-        let g = self.grid;
-        let t = &self.table;
-        let (w, h) = (g.width as i64, g.height as i64);
-        if x as i64 >= w || y as i64 >= h || seen.len() != self.vis.len() {
-            return;
-        }
-        for (first, win_start, len) in disk_rows(t, w, h, (x, y)) {
-            let row = &self.vis[win_start..win_start + len];
-            let keep = &seen[win_start..win_start + len];
-            for (i, (&m, &s)) in row.iter().zip(keep).enumerate() {
-                if s && (m >> k) & 1 != 0 {
-                    f(first + i);
+                Some(keep) => {
+                    let keep = &keep[win_start..win_start + len];
+                    for (i, (&m, &s)) in row.iter().zip(keep).enumerate() {
+                        if s && (m >> k) & 1 != 0 {
+                            f(first + i);
+                        }
+                    }
                 }
             }
         }
@@ -641,13 +629,20 @@ pub fn visible_targets(
     out: &mut Vec<u32>,
 ) {
     vis.compute(&[from]);
-    push_targets(vis, 0, target_of_cell, out);
+    push_targets(vis, 0, None, target_of_cell, out);
 }
 
-/// Appends to `out` the targets visible from candidate `k` of the current batch.
-fn push_targets(vis: &Visibility<'_>, k: usize, target_of_cell: &[u32], out: &mut Vec<u32>) {
+/// Appends to `out` the targets visible from candidate `k` of the current batch; with
+/// `mask`, only those whose offset from the candidate the detectability mask accepts.
+fn push_targets(
+    vis: &Visibility<'_>,
+    k: usize,
+    mask: Option<&DiskMask>,
+    target_of_cell: &[u32],
+    out: &mut Vec<u32>,
+) {
     let start = out.len();
-    vis.emit(k, |c| {
+    vis.emit(k, mask.map(|m| &m.seen[..]), |c| {
         let t = target_of_cell[c];
         if t != u32::MAX {
             out.push(t);
@@ -655,23 +650,6 @@ fn push_targets(vis: &Visibility<'_>, k: usize, target_of_cell: &[u32], out: &mu
     });
     // Cells come in increasing linear index and targets are sorted by it.
     debug_assert!(out[start..].windows(2).all(|w| w[0] < w[1]));
-}
-
-/// [`push_targets`] keeping only the targets whose offset from the candidate the
-/// detectability mask accepts.
-fn push_targets_where(
-    vis: &Visibility<'_>,
-    k: usize,
-    mask: &DiskMask,
-    target_of_cell: &[u32],
-    out: &mut Vec<u32>,
-) {
-    vis.emit_where(k, &mask.seen, |c| {
-        let t = target_of_cell[c];
-        if t != u32::MAX {
-            out.push(t);
-        }
-    });
 }
 
 /// The target cells of a grid: free cells with at least `cfg.target_clearance_m`
@@ -746,10 +724,11 @@ impl FaceMasks {
 
     fn mask_at(&mut self, grid: &OccupancyGrid, at: Point2<f64>) -> &DiskMask {
         let yaws = face_layout(grid, at, &self.faces).normal_yaws();
-        let key: Vec<u64> = yaws.iter().map(|y| y.to_bits()).collect();
-        let i = match self.masks.iter().position(|(k, _)| *k == key) {
+        let same = |k: &[u64]| k.iter().copied().eq(yaws.iter().map(|y| y.to_bits()));
+        let i = match self.masks.iter().position(|(k, _)| same(k)) {
             Some(i) => i,
             None => {
+                let key: Vec<u64> = yaws.iter().map(|y| y.to_bits()).collect();
                 let r = self.radius;
                 let side = 2 * r + 1;
                 let mut seen = vec![false; (side * side) as usize];
@@ -824,13 +803,11 @@ impl CoverWorker<'_> {
             for (lane, &k) in chunk.iter().enumerate() {
                 let buf = &mut self.bufs[b * LANES + lane];
                 buf.clear();
-                match self.masks.as_mut() {
-                    Some(masks) => {
-                        let mask = masks.mask_at(grid, candidates[k as usize].position);
-                        push_targets_where(&self.vis, lane, mask, target_of_cell, buf);
-                    }
-                    None => push_targets(&self.vis, lane, target_of_cell, buf),
-                }
+                let mask = self
+                    .masks
+                    .as_mut()
+                    .map(|m| m.mask_at(grid, candidates[k as usize].position));
+                push_targets(&self.vis, lane, mask, target_of_cell, buf);
             }
         }
     }

@@ -160,16 +160,11 @@ pub fn sight_m(grid: &OccupancyGrid, from: Point2<f64>, yaw_rad: f64, cap_m: f64
     if !(step > 0.0 && cap_m.is_finite()) {
         return 0.0;
     }
-    // `grid.cell_at` with the inverse pose computed once (the same arithmetic, so the
-    // same cells): this runs for every candidate of a placement.
+    // The inverse pose once: this runs for every candidate of a placement.
     let grid_from_world = grid.world_from_grid().inverse();
     let free = |p: Point2<f64>| {
-        let local = grid_from_world * p;
-        let (gx, gy) = (local.x / grid.resolution, local.y / grid.resolution);
-        if !(gx.is_finite() && gy.is_finite()) || gx < 0.0 || gy < 0.0 {
-            return false;
-        }
-        grid.is_free((gx.floor() as usize, gy.floor() as usize))
+        grid.cell_at_with(&grid_from_world, p)
+            .is_some_and(|c| grid.is_free(c))
     };
     if !free(from) {
         return 0.0;
