@@ -159,6 +159,7 @@ impl FileMouth {
 
 impl Mouth for FileMouth {
     fn start(&mut self, now_s: f64, u: &Utterance) -> Result<Started, DriveError> {
+        self.synth.adjust(u.voice);
         let pcm = self
             .synth
             .synthesize(&u.spoken)

@@ -12,6 +12,7 @@ pub mod eval_cmd;
 pub mod files;
 pub mod guide;
 pub mod guide_live;
+pub mod listen_cmd;
 pub mod map_cmd;
 pub mod map_sim;
 pub mod plan;

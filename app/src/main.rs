@@ -3,7 +3,7 @@
 //! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
 //! every device (real or simulated) in `waymark-backends`.
 
-use waymark::{config, demo, eval_cmd, guide, map_cmd, plan, sweep};
+use waymark::{config, demo, eval_cmd, guide, listen_cmd, map_cmd, plan, sweep};
 
 #[cfg(feature = "opencv")]
 use waymark::detect_cmd;
@@ -55,6 +55,18 @@ enum Command {
     /// (pocketsphinx and espeak-ng in a `full` build); `[voice]` in the config picks
     /// others (vosk with a model, tts through speech-dispatcher).
     Guide(guide::GuideArgs),
+
+    /// What the recognizer hears in recordings and what the dialog would do with it: for
+    /// bringing up a rig's microphone and for scoring speech recognition.
+    ///
+    /// Each WAV goes through the endpointer and the configured recognizer (grammar from
+    /// --bundle/--map, default the demo building); each utterance prints what was heard,
+    /// its confidence, and the decision (accepted / asked about / rejected and why) with
+    /// the intent. --json prints one object per file (file, heard, confidence, accepted,
+    /// reason, intent, destination …). --manifest scores an evaluation set
+    /// (scripts/make-eval-set.sh) and prints the table; --noise BED.wav --snr DB plays
+    /// each file in noise, the noise running before and after the speech.
+    Listen(listen_cmd::ListenArgs),
 
     /// Prepare a ROS map for navigation: map.yaml in, path graph, markers, pictures and
     /// a summary out.
@@ -119,6 +131,7 @@ fn main() -> ExitCode {
         Command::Sweep(args) => sweep::run(&cfg, &args),
         Command::Map(args) => map_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),
+        Command::Listen(args) => listen_cmd::run(&cfg, &args),
         Command::Detect(args) => detect_cmd::run(&args),
         Command::Config(args) => config::run(&cfg, &args),
     });

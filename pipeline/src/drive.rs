@@ -331,7 +331,7 @@ impl TextMouth {
 
 impl Mouth for TextMouth {
     fn start(&mut self, now_s: f64, u: &Utterance) -> Result<Started, DriveError> {
-        let d = self.duration_s(&u.spoken);
+        let d = self.duration_s(&u.spoken) / f64::from(u.voice.rate.max(0.1));
         self.ends_s = now_s + d;
         Ok(Started {
             file: None,
@@ -355,6 +355,7 @@ pub struct SpeakerMouth(pub Box<dyn waymark_voice::speech::Speaker>);
 
 impl Mouth for SpeakerMouth {
     fn start(&mut self, _now_s: f64, u: &Utterance) -> Result<Started, DriveError> {
+        self.0.adjust(u.voice);
         self.0
             .speak(&u.spoken)
             .map_err(|e| DriveError::Mouth(Box::new(e)))?;

@@ -16,6 +16,7 @@
 
 pub mod drive;
 pub mod font;
+pub mod listen;
 pub mod prepare;
 pub mod render;
 pub mod session;

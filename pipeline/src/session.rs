@@ -79,6 +79,8 @@ pub struct Utterance {
     /// The prompt itself: what it asks of the wearer ([`Prompt::motion`]), whether it
     /// expects an answer, whether it is the arrival.
     pub prompt: Prompt,
+    /// How fast and loud to say it, as the wearer asked ("speak faster", "louder").
+    pub voice: waymark_voice::speech::VoiceAdjust,
 }
 
 /// Why a prompt that was playing was cut off.
@@ -313,6 +315,7 @@ impl NavigationSession {
                 text: queued.text,
                 spoken,
                 prompt,
+                voice: self.dialog.voice(),
             }));
             return;
         }

@@ -22,10 +22,10 @@ use waymark_maps::guidance::{GuidanceConfig, Guide, Instruction};
 use waymark_maps::pose::{Pose2, PoseEstimate, position};
 use waymark_maps::route::{PlanError, Route};
 
-use crate::intent::{self, Intent};
+use crate::intent::{self, Intent, Stakes};
 use crate::matching::{MatchResult, Matcher};
 use crate::phrasing::{Phraser, Units, Verbosity};
-use crate::prompt::{Place, Prompt, Relative, Side, Target};
+use crate::prompt::{Place, Prompt, Relative, Side, Target, VoiceChange};
 
 /// A pose may be stamped this far after the dialog's now and still count (rounding of
 /// the caller's clock arithmetic), seconds.
@@ -101,6 +101,50 @@ pub enum Action {
     Finished,
 }
 
+/// What the dialog makes of one utterance ([`Dialog::interpret`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Interpretation {
+    /// The intent of the words (a bare place name is a [`Intent::GoTo`]).
+    pub intent: Intent,
+    /// The destination a request names, when exactly one matches.
+    pub destination: Option<String>,
+    /// What the dialog does with it.
+    pub decision: Decision,
+}
+
+/// Whether the dialog acts on an utterance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Decision {
+    /// Acted on.
+    Act,
+    /// A plausible request below the accept threshold: asked about ("Did you say …?").
+    Ask,
+    /// Not acted on.
+    Reject(RejectReason),
+}
+
+/// Why an utterance is not acted on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RejectReason {
+    /// The recogniser returned no words.
+    NothingHeard,
+    /// The words are no command the dialog knows.
+    NotACommand,
+    /// The recogniser was not sure enough.
+    LowConfidence,
+}
+
+impl RejectReason {
+    /// Plain words for `waymark listen`.
+    pub fn words(self) -> &'static str {
+        match self {
+            RejectReason::NothingHeard => "nothing in the grammar was heard",
+            RejectReason::NotACommand => "not a command",
+            RejectReason::LowConfidence => "below the confidence threshold",
+        }
+    }
+}
+
 /// Settings of the dialog. Read from the app's TOML; every field has a default.
 ///
 /// Some settings protect the wearer and are refused past what is safe
@@ -125,6 +169,10 @@ pub struct DialogConfig {
     pub reask_min_s: f64,
     /// Speech below this recogniser confidence is not acted on.
     pub min_confidence: f32,
+    /// A request to go somewhere heard with a confidence from this up to
+    /// `min_confidence` is asked about ("Did you say room one oh three?") instead of
+    /// refused. Only requests: they are confirmed anyway, so asking costs one question.
+    pub ask_confidence: f32,
     /// Unit of spoken distances.
     pub units: Units,
     /// How much is said.
@@ -136,6 +184,8 @@ pub struct DialogConfig {
     pub landmark_radius_m: f64,
     /// Arrival says no side when the place is nearer than this (metres).
     pub arrival_side_min_m: f64,
+    /// "What is around me" names the places within this distance (metres).
+    pub around_radius_m: f64,
 }
 
 impl Default for DialogConfig {
@@ -147,11 +197,13 @@ impl Default for DialogConfig {
             repeat_min_s: 4.0,
             reask_min_s: 5.0,
             min_confidence: 0.5,
+            ask_confidence: 0.25,
             units: Units::Metres,
             verbosity: Verbosity::Novice,
             reassure_every_m: 10.0,
             landmark_radius_m: 1.5,
             arrival_side_min_m: 0.3,
+            around_radius_m: 5.0,
         }
     }
 }
@@ -344,7 +396,19 @@ pub struct Dialog {
     spoken_at: Vec<(String, f64)>,
     last_prompt: Option<Prompt>,
     last_reask_s: Option<f64>,
+    /// Utterances in a row not understood (outside guidance), for the way out.
+    misses: u32,
+    /// Guidance is paused ("pause guidance"): no movement prompts until "resume".
+    paused: bool,
+    /// Speaking rate and volume steps asked for by voice (0 is the configured voice).
+    rate_step: i32,
+    volume_step: i32,
 }
+
+/// Steps of "speak faster"/"slower" and "louder"/"quieter" each way.
+const RATE_STEPS: i32 = 3;
+const VOLUME_STEPS_DOWN: i32 = 3;
+const VOLUME_STEPS_UP: i32 = 2;
 
 fn side_of(angle_rad: f64) -> Side {
     if angle_rad >= 0.0 {
@@ -381,7 +445,25 @@ impl Dialog {
             spoken_at: Vec::new(),
             last_prompt: None,
             last_reask_s: None,
+            misses: 0,
+            paused: false,
+            rate_step: 0,
+            volume_step: 0,
         }
+    }
+
+    /// How the wearer has asked waymark to speak: the rate 1.15× per step of "speak
+    /// faster" (0.66–1.52), the volume 1.25× per step of "louder" (0.51–1.56).
+    pub fn voice(&self) -> crate::speech::VoiceAdjust {
+        crate::speech::VoiceAdjust {
+            rate: 1.15f32.powi(self.rate_step),
+            volume: 1.25f32.powi(self.volume_step),
+        }
+    }
+
+    /// True while guidance is paused by the wearer.
+    pub fn paused(&self) -> bool {
+        self.paused
     }
 
     /// Where the conversation is.
@@ -424,6 +506,53 @@ impl Dialog {
     /// wearer's speech (barge-in cutting a prompt) asks this too.
     pub fn acts_on(&self, confidence: f32) -> bool {
         !confidence.is_nan() && confidence >= self.config.min_confidence
+    }
+
+    /// What the dialog makes of an utterance heard with this confidence, before acting
+    /// on it: the intent, the destination it names (when one is clear), and whether it
+    /// would act, ask about it, or refuse it and why. [`Dialog::handle`] decides with
+    /// this; `waymark listen` prints it.
+    pub fn interpret(&self, text: &str, confidence: f32) -> Interpretation {
+        let intent = intent::parse(text);
+        let (intent, destination) = match intent {
+            Intent::GoTo { target } => {
+                let id = match self.matcher.match_target(&target) {
+                    MatchResult::One(id) => Some(id),
+                    _ => None,
+                };
+                (Intent::GoTo { target }, id)
+            }
+            Intent::Unknown => {
+                // A bare place name ("room one oh four") is a request.
+                let heard = intent::normalize(text);
+                match self.matcher.match_target(&heard) {
+                    MatchResult::One(id) if !heard.is_empty() => {
+                        (Intent::GoTo { target: heard }, Some(id))
+                    }
+                    _ => (Intent::Unknown, None),
+                }
+            }
+            other => (other, None),
+        };
+        let decision = if text.split_whitespace().next().is_none() {
+            Decision::Reject(RejectReason::NothingHeard)
+        } else if intent == Intent::Unknown {
+            Decision::Reject(RejectReason::NotACommand)
+        } else if self.acts_on(confidence) {
+            Decision::Act
+        } else if intent.stakes() == Stakes::Request
+            && confidence >= self.config.ask_confidence
+            && destination.is_some()
+        {
+            Decision::Ask
+        } else {
+            Decision::Reject(RejectReason::LowConfidence)
+        };
+        Interpretation {
+            intent,
+            destination,
+            decision,
+        }
     }
 
     /// True while the newest pose may be guided on.
@@ -606,8 +735,8 @@ impl Dialog {
             let Some(g) = self.guidance.as_mut() else {
                 return;
             };
-            if g.replanning {
-                return; // the wearer was told to stop; wait for the new route
+            if g.replanning || self.paused {
+                return; // the wearer was told to stop; wait for the new route or resume
             }
             if g.guide.distance_to_route(p) > self.config.guidance.off_route_m {
                 let since = *g.off_route_since_s.get_or_insert(pose.stamp_s);
@@ -832,6 +961,7 @@ impl Dialog {
 
     /// Drops guidance, pending plans and the marker search.
     fn reset_activity(&mut self) {
+        self.paused = false;
         self.guidance = None;
         self.pending_plan = None;
         self.searching = false;
@@ -855,17 +985,92 @@ impl Dialog {
             self.last_reask_s = Some(now);
             self.say(Prompt::NotUnderstood, Mode::RateLimited, out);
         } else {
-            self.say(Prompt::NotUnderstood, Mode::Always, out);
+            // Never a loop of the same refusal: the second miss in a row offers what can
+            // be said here, the third and later point to help.
+            self.misses += 1;
+            let prompt = match self.misses {
+                1 => Prompt::NotUnderstood,
+                2 => self.offer(),
+                _ => Prompt::SayHelp,
+            };
+            self.say(prompt, Mode::Always, out);
+        }
+    }
+
+    /// The places one can ask for in this building: a room as an example, and the
+    /// kinds of place it has.
+    fn offer(&self) -> Prompt {
+        let example = self
+            .destinations
+            .iter()
+            .find(|d| d.category == Category::Room)
+            .map(Place::from);
+        let mut categories: Vec<Category> = Vec::new();
+        for d in &self.destinations {
+            let askable = !matches!(
+                d.category,
+                Category::Room | Category::Office | Category::Other | Category::FireExtinguisher
+            );
+            if askable && !categories.contains(&d.category) {
+                categories.push(d.category);
+            }
+        }
+        categories.truncate(3);
+        Prompt::Offer {
+            example,
+            categories,
         }
     }
 
     fn on_heard(&mut self, text: &str, confidence: f32, out: &mut Vec<Action>) {
-        if !self.acts_on(confidence) {
-            self.not_understood(out);
-            return;
+        let reading = self.interpret(text, confidence);
+        match reading.decision {
+            Decision::Reject(RejectReason::LowConfidence | RejectReason::NothingHeard) => {
+                return self.not_understood(out);
+            }
+            Decision::Ask => match (&reading.destination, self.guiding()) {
+                (Some(id), false) => {
+                    // Not sure enough to act, sure enough to ask: one question instead of
+                    // a refusal. "Yes" plans the route, as after "Shall I take you there?".
+                    let id = id.clone();
+                    let place = self.place(&id);
+                    self.state = State::Confirming { destination_id: id };
+                    return self.say(Prompt::DidYouSay { place }, Mode::Always, out);
+                }
+                _ => return self.not_understood(out),
+            },
+            Decision::Act => self.misses = 0,
+            Decision::Reject(RejectReason::NotACommand) => {}
         }
         let intent = intent::parse(text);
         match intent {
+            Intent::AroundMe => return self.around_me(out),
+            Intent::SpeechRate { faster } => {
+                let change = if faster {
+                    VoiceChange::Faster
+                } else {
+                    VoiceChange::Slower
+                };
+                return self.change_voice(change, out);
+            }
+            Intent::Volume { louder } => {
+                let change = if louder {
+                    VoiceChange::Louder
+                } else {
+                    VoiceChange::Quieter
+                };
+                return self.change_voice(change, out);
+            }
+            Intent::Detail { more } => {
+                let change = if more {
+                    VoiceChange::MoreDetail
+                } else {
+                    VoiceChange::LessDetail
+                };
+                return self.change_voice(change, out);
+            }
+            Intent::Pause => return self.pause(out),
+            Intent::Resume => return self.resume(out),
             Intent::Cancel => return self.cancel(out),
             Intent::Repeat => return self.repeat(out),
             Intent::WhatNext => {
@@ -1118,6 +1323,87 @@ impl Dialog {
             None => Prompt::NothingNearby,
         };
         self.say(prompt, Mode::Always, out);
+    }
+
+    /// "What is around me": the places within [`DialogConfig::around_radius_m`], nearest
+    /// first (at most four), each with its clock direction.
+    fn around_me(&mut self, out: &mut Vec<Action>) {
+        let Some(pose) = self.fresh_pose().copied() else {
+            return self.say(Prompt::PositionUnknown, Mode::Always, out);
+        };
+        let mut near: Vec<(Place, u8, f64)> = self
+            .destinations
+            .iter()
+            .filter_map(|d| {
+                let (a, dist) = Relative::bearing(&pose.world_from_base, d.position);
+                (dist <= self.config.around_radius_m)
+                    .then(|| (Place::from(d), crate::prompt::clock_hour(a), dist))
+            })
+            .collect();
+        near.sort_by(|a, b| a.2.total_cmp(&b.2));
+        near.truncate(4);
+        self.say(Prompt::Around { places: near }, Mode::Always, out);
+    }
+
+    /// Speak faster or slower, louder or quieter, with more or less detail.
+    fn change_voice(&mut self, change: VoiceChange, out: &mut Vec<Action>) {
+        let step = |v: &mut i32, by: i32, lo: i32, hi: i32| {
+            let next = (*v + by).clamp(lo, hi);
+            let changed = next != *v;
+            *v = next;
+            changed
+        };
+        let changed = match change {
+            VoiceChange::Faster => step(&mut self.rate_step, 1, -RATE_STEPS, RATE_STEPS),
+            VoiceChange::Slower => step(&mut self.rate_step, -1, -RATE_STEPS, RATE_STEPS),
+            VoiceChange::Louder => step(
+                &mut self.volume_step,
+                1,
+                -VOLUME_STEPS_DOWN,
+                VOLUME_STEPS_UP,
+            ),
+            VoiceChange::Quieter => step(
+                &mut self.volume_step,
+                -1,
+                -VOLUME_STEPS_DOWN,
+                VOLUME_STEPS_UP,
+            ),
+            VoiceChange::MoreDetail | VoiceChange::LessDetail => {
+                let want = if change == VoiceChange::MoreDetail {
+                    Verbosity::Novice
+                } else {
+                    Verbosity::Expert
+                };
+                let changed = self.config.verbosity != want;
+                self.config.verbosity = want;
+                self.phraser = Phraser::new(self.config.units, want);
+                changed
+            }
+        };
+        self.say(Prompt::VoiceSet { change, changed }, Mode::Always, out);
+    }
+
+    /// "Pause guidance": stand still, no movement prompts until "resume".
+    fn pause(&mut self, out: &mut Vec<Action>) {
+        if self.guidance.is_none() {
+            return self.say(Prompt::NotGuiding, Mode::Always, out);
+        }
+        self.paused = true;
+        self.say(Prompt::Paused, Mode::Always, out);
+    }
+
+    /// "Resume guidance": the current instruction afresh, from a fresh pose.
+    fn resume(&mut self, out: &mut Vec<Action>) {
+        if self.guidance.is_none() {
+            self.paused = false;
+            return self.say(Prompt::NotGuiding, Mode::Always, out);
+        }
+        self.paused = false;
+        if let Some(g) = &mut self.guidance {
+            g.told = None;
+        }
+        self.say(Prompt::Resumed, Mode::Always, out);
+        self.start_or_search(out);
     }
 
     fn how_far(&mut self, out: &mut Vec<Action>) {

@@ -23,7 +23,7 @@ pub enum Intent {
         /// The kind of place asked for.
         category: Category,
     },
-    /// "Where am I", "where are we", "what is around me".
+    /// "Where am I", "where are we".
     WhereAmI,
     /// "Repeat", "say that again", "what did you say".
     Repeat,
@@ -45,8 +45,98 @@ pub enum Intent {
     HowFar,
     /// "What is next", "which way".
     WhatNext,
+    /// "What is around me", "what is near me": the places within a few metres, each with
+    /// its clock direction.
+    AroundMe,
+    /// "Speak faster" / "speak slower".
+    SpeechRate {
+        /// True for faster.
+        faster: bool,
+    },
+    /// "Louder" / "quieter".
+    Volume {
+        /// True for louder.
+        louder: bool,
+    },
+    /// "More detail" / "less detail": the verbosity of guidance.
+    Detail {
+        /// True for more.
+        more: bool,
+    },
+    /// "Pause guidance": no movement prompts until "resume".
+    Pause,
+    /// "Resume guidance".
+    Resume,
     /// Not in the grammar.
     Unknown,
+}
+
+/// How much a false accept of an intent would cost, which sets how sure the recogniser
+/// must be before the dialog acts on it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Stakes {
+    /// Acts at once on the walk (yes, no, a choice, cancel, stop, pause, resume): a false
+    /// accept confirms, refuses or ends a walk. Needs the strictest evidence.
+    Acting,
+    /// Changes how waymark speaks (rate, volume, detail): easy to undo, but not harmless.
+    Setting,
+    /// A question: a false accept makes waymark say something.
+    Question,
+    /// A request to go somewhere: always confirmed before anything happens.
+    Request,
+}
+
+impl Intent {
+    /// The intent's name as `waymark listen --json` prints it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Intent::GoTo { .. } => "navigate",
+            Intent::Nearest { .. } => "nearest",
+            Intent::WhereAmI => "where_am_i",
+            Intent::Repeat => "repeat",
+            Intent::Cancel => "cancel",
+            Intent::Yes => "yes",
+            Intent::No => "no",
+            Intent::Choose { .. } => "choose",
+            Intent::Help => "help",
+            Intent::HowFar => "how_far",
+            Intent::WhatNext => "what_next",
+            Intent::AroundMe => "around_me",
+            Intent::SpeechRate { faster: true } => "faster",
+            Intent::SpeechRate { faster: false } => "slower",
+            Intent::Volume { louder: true } => "louder",
+            Intent::Volume { louder: false } => "quieter",
+            Intent::Detail { more: true } => "more_detail",
+            Intent::Detail { more: false } => "less_detail",
+            Intent::Pause => "pause",
+            Intent::Resume => "resume",
+            Intent::Unknown => "unknown",
+        }
+    }
+
+    /// What a false accept of this intent would cost. [`Intent::Unknown`] counts as
+    /// acting: nothing outside the grammar may slip through on lenient evidence.
+    pub fn stakes(&self) -> Stakes {
+        match self {
+            Intent::GoTo { .. } | Intent::Nearest { .. } => Stakes::Request,
+            Intent::WhereAmI
+            | Intent::Repeat
+            | Intent::Help
+            | Intent::HowFar
+            | Intent::WhatNext
+            | Intent::AroundMe => Stakes::Question,
+            Intent::SpeechRate { .. } | Intent::Volume { .. } | Intent::Detail { .. } => {
+                Stakes::Setting
+            }
+            Intent::Yes
+            | Intent::No
+            | Intent::Choose { .. }
+            | Intent::Cancel
+            | Intent::Pause
+            | Intent::Resume
+            | Intent::Unknown => Stakes::Acting,
+        }
+    }
 }
 
 /// Filler words dropped anywhere.
@@ -124,11 +214,44 @@ const PHRASES: &[(&[&str], Intent)] = &[
     (&["where", "am", "i", "now"], Intent::WhereAmI),
     (&["where", "are", "we"], Intent::WhereAmI),
     (&["where", "i", "am"], Intent::WhereAmI),
-    (&["what", "is", "around", "me"], Intent::WhereAmI),
-    (&["what", "is", "around"], Intent::WhereAmI),
-    (&["what", "is", "near", "me"], Intent::WhereAmI),
-    (&["what", "is", "nearby"], Intent::WhereAmI),
-    (&["what", "is", "here"], Intent::WhereAmI),
+    (&["what", "is", "around", "me"], Intent::AroundMe),
+    (&["what", "is", "around"], Intent::AroundMe),
+    (&["what", "is", "near", "me"], Intent::AroundMe),
+    (&["what", "is", "nearby"], Intent::AroundMe),
+    (&["what", "is", "here"], Intent::AroundMe),
+    (&["speak", "faster"], Intent::SpeechRate { faster: true }),
+    (&["talk", "faster"], Intent::SpeechRate { faster: true }),
+    (&["faster"], Intent::SpeechRate { faster: true }),
+    (&["speak", "slower"], Intent::SpeechRate { faster: false }),
+    (&["talk", "slower"], Intent::SpeechRate { faster: false }),
+    (&["slower"], Intent::SpeechRate { faster: false }),
+    (
+        &["speak", "more", "slowly"],
+        Intent::SpeechRate { faster: false },
+    ),
+    (&["louder"], Intent::Volume { louder: true }),
+    (&["speak", "louder"], Intent::Volume { louder: true }),
+    (&["speak", "up"], Intent::Volume { louder: true }),
+    (&["volume", "up"], Intent::Volume { louder: true }),
+    (&["quieter"], Intent::Volume { louder: false }),
+    (&["speak", "quieter"], Intent::Volume { louder: false }),
+    (
+        &["speak", "more", "quietly"],
+        Intent::Volume { louder: false },
+    ),
+    (&["volume", "down"], Intent::Volume { louder: false }),
+    (&["more", "detail"], Intent::Detail { more: true }),
+    (&["more", "details"], Intent::Detail { more: true }),
+    (&["less", "detail"], Intent::Detail { more: false }),
+    (&["fewer", "details"], Intent::Detail { more: false }),
+    (&["less", "details"], Intent::Detail { more: false }),
+    (&["pause"], Intent::Pause),
+    (&["pause", "guidance"], Intent::Pause),
+    (&["pause", "navigation"], Intent::Pause),
+    (&["resume"], Intent::Resume),
+    (&["resume", "guidance"], Intent::Resume),
+    (&["resume", "navigation"], Intent::Resume),
+    (&["continue", "guidance"], Intent::Resume),
     (&["my", "location"], Intent::WhereAmI),
     (&["location"], Intent::WhereAmI),
     (&["say", "that", "again"], Intent::Repeat),

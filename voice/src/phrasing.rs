@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use waymark_maps::destination::Category;
 
 use crate::intent::category_words;
-use crate::prompt::{Place, Prompt, Relative, Side, Target};
+use crate::prompt::{Place, Prompt, Relative, Side, Target, VoiceChange};
 
 /// One foot in metres, exactly (international foot).
 pub const FOOT_M: f64 = 0.3048;
@@ -172,6 +172,15 @@ fn ends_in_number(spoken: &str) -> bool {
 }
 
 /// A name as said in mid-sentence: "room 104", "the west restroom", "Doctor Lee's office".
+/// "a", "a or b", "a, b or c".
+fn list_or(items: &[&str]) -> String {
+    match items {
+        [] => String::new(),
+        [one] => (*one).to_owned(),
+        [rest @ .., last] => format!("{} or {last}", rest.join(", ")),
+    }
+}
+
 fn mid(place: &Place) -> String {
     let s = place.spoken();
     if !is_common_name(s) {
@@ -378,6 +387,64 @@ impl Phraser {
             Prompt::MarkerFound => "Marker found.".to_string(),
             Prompt::Cancelled => "Guidance cancelled.".to_string(),
             Prompt::NotUnderstood => "Sorry, I didn't catch that.".to_string(),
+            Prompt::DidYouSay { place } => format!("Did you say {}?", mid(place)),
+            Prompt::Offer {
+                example,
+                categories,
+            } => {
+                let mut s = String::from("Sorry, I still didn't catch that. You can say");
+                if let Some(p) = example {
+                    s.push_str(&format!(" a room, like {}", mid(p)));
+                }
+                let kinds: Vec<&str> = categories.iter().map(|c| category_words(*c)).collect();
+                match (example.is_some(), kinds.as_slice()) {
+                    (_, []) => {}
+                    (ex, k) => {
+                        s.push_str(if ex { ", or ask for the nearest " } else { " the nearest " });
+                        s.push_str(&list_or(k));
+                    }
+                }
+                if example.is_none() && categories.is_empty() {
+                    s.push_str(" help");
+                }
+                s.push('.');
+                s
+            }
+            Prompt::SayHelp => {
+                "Sorry, I didn't catch that. Say help for what you can say.".to_string()
+            }
+            Prompt::Around { places } => {
+                if places.is_empty() {
+                    "There is no place within 5 metres of you.".to_string()
+                } else {
+                    let parts: Vec<String> = places
+                        .iter()
+                        .map(|(p, clock, d)| {
+                            format!("{} at {clock} o'clock, {}", mid(p), self.distance(*d))
+                        })
+                        .collect();
+                    format!("Around you: {}.", parts.join("; "))
+                }
+            }
+            Prompt::VoiceSet { change, changed } => match (change, changed) {
+                (VoiceChange::Faster, true) => "Speaking faster.",
+                (VoiceChange::Faster, false) => "That is as fast as I can speak.",
+                (VoiceChange::Slower, true) => "Speaking slower.",
+                (VoiceChange::Slower, false) => "That is as slow as I can speak.",
+                (VoiceChange::Louder, true) => "Louder.",
+                (VoiceChange::Louder, false) => "That is as loud as I can speak.",
+                (VoiceChange::Quieter, true) => "Quieter.",
+                (VoiceChange::Quieter, false) => "That is as quiet as I can speak.",
+                (VoiceChange::MoreDetail, true) => {
+                    "More detail: I will tell you about places you pass."
+                }
+                (VoiceChange::MoreDetail, false) => "I am already telling you everything.",
+                (VoiceChange::LessDetail, true) => "Less detail: turns and arrival only.",
+                (VoiceChange::LessDetail, false) => "I am already saying only what you need.",
+            }
+            .to_string(),
+            Prompt::Paused => "Guidance paused. Please stand still. Say resume when you are ready.".to_string(),
+            Prompt::Resumed => "Resuming guidance.".to_string(),
             Prompt::WhereAmI {
                 place,
                 direction,
@@ -414,10 +481,11 @@ impl Phraser {
                 format!("You are being guided to {}. Say cancel first.", mid(place))
             }
             Prompt::Help { guiding: true } => {
-                "You can say: repeat, how far, where am I, or cancel.".to_string()
+                "You can say: repeat, how far, where am I, what is around me, pause guidance, speak faster or slower, louder or quieter, or cancel."
+                    .to_string()
             }
             Prompt::Help { guiding: false } => {
-                "You can say: take me to, and a place; nearest restroom; where am I; or repeat."
+                "You can say: take me to, and a place; nearest restroom; where am I; what is around me; speak faster or slower; louder or quieter; more or less detail; or repeat."
                     .to_string()
             }
         }

@@ -38,6 +38,23 @@ impl From<&Destination> for Place {
     }
 }
 
+/// A change to how waymark speaks, asked for by voice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum VoiceChange {
+    /// "Speak faster".
+    Faster,
+    /// "Speak slower".
+    Slower,
+    /// "Louder".
+    Louder,
+    /// "Quieter".
+    Quieter,
+    /// "More detail": landmarks, reassurance, hints.
+    MoreDetail,
+    /// "Less detail": turns and arrival only.
+    LessDetail,
+}
+
 /// Left or right.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Side {
@@ -66,6 +83,16 @@ pub enum Relative {
     Right,
     /// 22.5°–67.5° to the right.
     AheadRight,
+}
+
+/// The clock direction of a bearing relative to the heading (radians, left positive): 12
+/// straight ahead, 3 to the right, 9 to the left.
+pub fn clock_hour(relative_rad: f64) -> u8 {
+    let hours = (-angle::normalize(relative_rad).to_degrees() / 30.0).round() as i64;
+    match hours.rem_euclid(12) {
+        0 => 12,
+        h => h as u8,
+    }
 }
 
 impl Relative {
@@ -242,6 +269,39 @@ pub enum Prompt {
     Cancelled,
     /// "Sorry, I didn't catch that."
     NotUnderstood,
+    /// "Did you say room one oh three?" (a plausible request heard without certainty)
+    DidYouSay {
+        /// The place the best guess names.
+        place: Place,
+    },
+    /// After two misses in a row: "Sorry, I still didn't catch that. You can say a room,
+    /// like room one oh four, or ask for the nearest restroom or exit."
+    Offer {
+        /// An example place to say (the first room, if any).
+        example: Option<Place>,
+        /// Kinds of place the building has, to ask for the nearest of.
+        categories: Vec<Category>,
+    },
+    /// After three misses or more: "Sorry, I didn't catch that. Say help for what you can
+    /// say."
+    SayHelp,
+    /// "Around you: room 103 at 10 o'clock, about 2 metres; …" (what is around me)
+    Around {
+        /// The places within reach, nearest first: the place, its clock direction (12 is
+        /// straight ahead, 3 to the right) and its distance in metres.
+        places: Vec<(Place, u8, f64)>,
+    },
+    /// How waymark speaks changed ("Speaking faster."), or cannot change further.
+    VoiceSet {
+        /// What changed.
+        change: VoiceChange,
+        /// False when already at the limit ("That is as fast as I can speak.").
+        changed: bool,
+    },
+    /// "Guidance paused. Say resume when you are ready." (the wearer stands still)
+    Paused,
+    /// "Resuming guidance."
+    Resumed,
     /// "You are near room 103. It is ahead on your left, about 2 metres."
     WhereAmI {
         /// The nearest place by straight-line distance.
@@ -322,6 +382,7 @@ impl Prompt {
             | Prompt::OffRoute
             | Prompt::Arrived { .. }
             | Prompt::Cancelled
+            | Prompt::Paused
             | Prompt::NoRoute { .. } => Some(Motion::Halt),
             _ => None,
         }
@@ -338,6 +399,8 @@ impl Prompt {
                 | Prompt::Choose { .. }
                 | Prompt::UnknownPlace { .. }
                 | Prompt::NoneOfCategory { .. }
+                | Prompt::DidYouSay { .. }
+                | Prompt::Offer { .. }
         )
     }
 

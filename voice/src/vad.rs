@@ -10,11 +10,19 @@
 //! from the end of the sentence. The hangover is the largest part of the reply
 //! latency, so it is short (0.25 s) and configurable.
 //!
-//! The noise floor is the quietest 0.1 s of the last [`VadConfig::floor_window_s`]
+//! Levels are measured after a 200 Hz high-pass filter, which keeps the speech band and
+//! drops the rumble of ventilation, traffic and the bass of pink noise. The noise floor
+//! is the quietest 0.1 s block (its mean power) of the last [`VadConfig::floor_window_s`]
 //! (minimum statistics): speech always has quiet gaps between words, so a long
 //! sentence is never learned as noise, while a fan switched on is learned within that
-//! window. A floor at digital silence is clamped to [`VadConfig::min_level_dbfs`] so
-//! that the first syllable after silence is found.
+//! window. During an utterance the floor may fall but not rise. Speech continues while
+//! the level averaged over 30 ms stays [`VadConfig::release_db`] above the floor, so the
+//! frame-to-frame flicker of steady noise does not hold an utterance open after the
+//! wearer has stopped (before this, in pink noise at 10 dB an utterance ran on to the end
+//! of the recording). A floor at digital silence is clamped to
+//! [`VadConfig::min_level_dbfs`] so that the first syllable after silence is found.
+//! [`VadConfig::legacy`] restores the earlier endpointer (frame minima, no pre-emphasis,
+//! no smoothing) for side-by-side evaluation.
 //!
 //! Events are streamed so that the recognizer decodes while the wearer speaks:
 //! [`VadEvent::Started`], then [`VadEvent::Audio`] chunks (the pre-roll first), then
@@ -43,6 +51,10 @@ pub struct VadConfig {
     pub min_voiced_s: f64,
     /// The noise floor is the quietest 0.1 s block within this many seconds.
     pub floor_window_s: f64,
+    /// The endpointer as it was before the noise work (floor from the quietest single
+    /// frame, no pre-emphasis, no smoothing of the release level): for side-by-side
+    /// evaluation only.
+    pub legacy: bool,
 }
 
 impl Default for VadConfig {
@@ -57,6 +69,7 @@ impl Default for VadConfig {
             max_utterance_s: 8.0,
             min_voiced_s: 0.12,
             floor_window_s: 2.5,
+            legacy: false,
         }
     }
 }
@@ -89,6 +102,22 @@ pub enum VadEvent {
 /// Frame length, seconds.
 const FRAME_S: f64 = 0.01;
 
+/// Coefficients `[b0, b1, b2, a1, a2]` of a second-order Butterworth high-pass (the
+/// bilinear transform of the analogue prototype).
+fn butterworth_high_pass(cutoff_hz: f64, rate_hz: f64) -> [f64; 5] {
+    let k = (std::f64::consts::PI * cutoff_hz / rate_hz).tan();
+    let q = std::f64::consts::FRAC_1_SQRT_2;
+    let norm = 1.0 / (1.0 + k / q + k * k);
+    let b0 = norm;
+    [
+        b0,
+        -2.0 * b0,
+        b0,
+        2.0 * (k * k - 1.0) * norm,
+        (1.0 - k / q + k * k) * norm,
+    ]
+}
+
 /// The streaming endpointer. Feed it any chunk sizes.
 #[derive(Clone, Debug)]
 pub struct Endpointer {
@@ -104,6 +133,16 @@ pub struct Endpointer {
     /// Recent frames (for pre-roll and the onset window), newest last.
     recent: std::collections::VecDeque<(Vec<i16>, bool)>,
     state: Phase,
+    /// High-pass coefficients `[b0, b1, b2, a1, a2]` and state `[x1, x2, y1, y2]`.
+    hp: [f64; 5],
+    hp_state: [f64; 4],
+    /// The floor when the current utterance started.
+    speech_floor_db: Option<f64>,
+    /// Mean power of the current 0.1 s block so far, and its frames.
+    block_power: f64,
+    block_frames: u32,
+    /// Powers of the last three frames (the release level's 30 ms average).
+    smooth: [f64; 3],
 }
 
 #[derive(Clone, Debug)]
@@ -131,6 +170,12 @@ impl Endpointer {
             block_min: f64::INFINITY,
             recent: std::collections::VecDeque::new(),
             state: Phase::Quiet,
+            hp: butterworth_high_pass(200.0, f64::from(sample_rate)),
+            hp_state: [0.0; 4],
+            speech_floor_db: None,
+            block_power: 0.0,
+            block_frames: 0,
+            smooth: [0.0; 3],
         }
     }
 
@@ -195,17 +240,39 @@ impl Endpointer {
         out
     }
 
+    /// Mean power of a frame (of full scale squared), after the high-pass.
+    fn power(&mut self, frame: &[i16]) -> f64 {
+        let mut sum = 0.0;
+        for &x in frame {
+            let y = self.high_pass(f64::from(x) / 32768.0);
+            sum += y * y;
+        }
+        sum / frame.len().max(1) as f64
+    }
+
     fn frame(&mut self, frame: Vec<i16>, out: &mut Vec<VadEvent>) {
-        let level_db = 20.0 * crate::audio::rms(&frame).max(1e-7).log10();
+        let index = self.frames_seen;
+        let (level_db, release_db) = if self.cfg.legacy {
+            let l = 20.0 * crate::audio::rms(&frame).max(1e-7).log10();
+            (l, l)
+        } else {
+            let p = self.power(&frame);
+            self.smooth = [self.smooth[1], self.smooth[2], p];
+            let avg = self.smooth.iter().sum::<f64>() / 3.0;
+            (10.0 * p.max(1e-14).log10(), 10.0 * avg.max(1e-14).log10())
+        };
         let floor = self
             .floor_db
             .unwrap_or(level_db)
             .max(self.cfg.min_level_dbfs);
         let loud_onset = level_db > floor + self.cfg.onset_db;
-        let loud_release = level_db > floor + self.cfg.release_db;
-        let index = self.frames_seen;
+        let loud_release = release_db > floor + self.cfg.release_db;
         self.frames_seen += 1;
-        self.track_floor(level_db);
+        if self.cfg.legacy {
+            self.track_floor(level_db);
+        } else {
+            self.track_block_floor(level_db);
+        }
 
         match self.state {
             Phase::Quiet => {
@@ -241,6 +308,7 @@ impl Endpointer {
                     });
                     let audio: Vec<i16> = self.recent.drain(..).flat_map(|(f, _)| f).collect();
                     out.push(VadEvent::Audio(audio));
+                    self.speech_floor_db = Some(floor);
                     self.state = Phase::Speech {
                         start_frame,
                         last_loud_frame: index,
@@ -255,7 +323,9 @@ impl Endpointer {
             } => {
                 out.push(VadEvent::Audio(frame));
                 if loud_release {
-                    last_loud_frame = index;
+                    // The 30 ms average lags the speech by two frames.
+                    let lag = if self.cfg.legacy { 0 } else { 2 };
+                    last_loud_frame = last_loud_frame.max(index.saturating_sub(lag));
                     voiced_frames += 1;
                 }
                 let quiet_for = index - last_loud_frame;
@@ -294,6 +364,44 @@ impl Endpointer {
             .copied()
             .fold(self.block_min, f64::min);
         self.floor_db = Some(m);
+    }
+
+    /// Minimum statistics over the mean powers of blocks of 10 frames. During an
+    /// utterance the floor in use never rises above the floor at its start, while the
+    /// window keeps learning, so that a fan switched on is noise once the utterance is cut.
+    fn track_block_floor(&mut self, level_db: f64) {
+        self.block_power += 10f64.powf(level_db / 10.0);
+        self.block_frames += 1;
+        if self.block_frames < 10 {
+            if self.floor_db.is_none() {
+                self.floor_db = Some(level_db);
+            }
+            return;
+        }
+        let block_db = 10.0 * (self.block_power / 10.0).max(1e-14).log10();
+        self.block_power = 0.0;
+        self.block_frames = 0;
+        self.block_minima.push_back(block_db);
+        let blocks = (self.cfg.floor_window_s / (10.0 * self.frame_s()))
+            .round()
+            .max(1.0);
+        while self.block_minima.len() > blocks as usize {
+            self.block_minima.pop_front();
+        }
+        let window = self.block_minima.iter().copied().reduce(f64::min);
+        self.floor_db = match (self.speech_floor_db, window) {
+            (Some(at_start), Some(w)) if self.in_speech() => Some(w.min(at_start)),
+            (_, w) => w,
+        };
+    }
+
+    /// A second-order Butterworth high-pass at 200 Hz (the speech band over rumble).
+    fn high_pass(&mut self, x: f64) -> f64 {
+        let [b0, b1, b2, a1, a2] = self.hp;
+        let [x1, x2, y1, y2] = self.hp_state;
+        let y = b0 * x + b1 * x1 + b2 * x2 - a1 * y1 - a2 * y2;
+        self.hp_state = [x, x1, y, y1];
+        y
     }
 
     fn finish(

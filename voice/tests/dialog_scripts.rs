@@ -803,14 +803,10 @@ fn low_confidence_is_rejected() {
     sc.ev(Event::Start);
     let out = sc.ev(Event::Heard {
         text: "take me to room 104".into(),
-        confidence: 0.3,
+        confidence: 0.2,
     });
     assert_eq!(out, s(&["Sorry, I didn't catch that."]));
     assert_eq!(sc.dialog.state(), &State::Ready);
-    assert_eq!(
-        sc.hear("what a lovely day"),
-        s(&["Sorry, I didn't catch that."])
-    );
     // During guidance, re-asks at most once per few seconds.
     let mut sc = guiding_to_104(expert());
     sc.pose(3.0, 0.0, 0.0, 0.2);
@@ -826,6 +822,153 @@ fn low_confidence_is_rejected() {
     assert_eq!(low(&mut sc), s(&[]));
     sc.pose(5.0, 0.0, 0.0, 6.5);
     assert_eq!(low(&mut sc), s(&["Sorry, I didn't catch that."]));
+}
+
+/// A plausible request heard without certainty is asked about, not refused; "yes" plans
+/// it, "no" asks again where to. Acting words never get this lenience.
+#[test]
+fn a_doubtful_request_is_asked_about() {
+    let mut sc = Script::new(expert());
+    sc.ev(Event::Start);
+    sc.pose(3.0, 0.0, NORTH, 0.0);
+    let doubtful = |sc: &mut Script, text: &str| {
+        sc.ev(Event::Heard {
+            text: text.into(),
+            confidence: 0.3,
+        })
+    };
+    assert_eq!(
+        doubtful(&mut sc, "take me to room one oh three"),
+        s(&["Did you say room 103?"])
+    );
+    assert_eq!(sc.hear("yes"), s(&["[plan room-103]"]));
+    let mut sc = Script::new(expert());
+    sc.ev(Event::Start);
+    doubtful(&mut sc, "room one oh three");
+    assert_eq!(sc.hear("no"), s(&["Where would you like to go?"]));
+    // A doubtful "yes" or "cancel" is not asked about: it is refused.
+    let mut sc = Script::new(expert());
+    sc.ev(Event::Start);
+    sc.hear("room one oh three");
+    assert_eq!(
+        doubtful(&mut sc, "yes"),
+        s(&["Sorry, I didn't catch that."])
+    );
+    assert!(matches!(sc.dialog.state(), State::Confirming { .. }));
+}
+
+/// Misses in a row never loop on the same refusal: the second offers what can be said
+/// in this building, the third and later point to help; an understood request resets it.
+#[test]
+fn misses_in_a_row_lead_to_a_way_out() {
+    let mut sc = Script::new(expert());
+    sc.ev(Event::Start);
+    assert_eq!(
+        sc.hear("what a lovely day"),
+        s(&["Sorry, I didn't catch that."])
+    );
+    assert_eq!(
+        sc.hear("open the window"),
+        s(&[
+            "Sorry, I still didn't catch that. You can say a room, like room 101, or ask for the nearest restroom, water fountain or exit."
+        ])
+    );
+    let help = s(&["Sorry, I didn't catch that. Say help for what you can say."]);
+    assert_eq!(sc.hear("call my daughter"), help);
+    assert_eq!(sc.hear("mumble"), help);
+    assert_eq!(
+        sc.hear("help"),
+        s(&[
+            "You can say: take me to, and a place; nearest restroom; where am I; what is around me; speak faster or slower; louder or quieter; more or less detail; or repeat."
+        ])
+    );
+    assert_eq!(sc.hear("mumble"), s(&["Sorry, I didn't catch that."]));
+}
+
+#[test]
+fn voice_controls_change_how_waymark_speaks() {
+    let mut sc = Script::new(DialogConfig::default());
+    sc.ev(Event::Start);
+    assert_eq!(sc.hear("speak faster"), s(&["Speaking faster."]));
+    assert!((sc.dialog.voice().rate - 1.15).abs() < 1e-6);
+    sc.hear("speak faster");
+    sc.hear("faster");
+    assert_eq!(
+        sc.hear("speak faster"),
+        s(&["That is as fast as I can speak."])
+    );
+    assert_eq!(sc.hear("speak slower"), s(&["Speaking slower."]));
+    assert_eq!(sc.hear("louder"), s(&["Louder."]));
+    assert_eq!(sc.hear("louder"), s(&["Louder."]));
+    assert_eq!(sc.hear("louder"), s(&["That is as loud as I can speak."]));
+    assert!((sc.dialog.voice().volume - 1.5625).abs() < 1e-5);
+    assert_eq!(sc.hear("quieter"), s(&["Quieter."]));
+    assert_eq!(
+        sc.hear("less detail"),
+        s(&["Less detail: turns and arrival only."])
+    );
+    assert_eq!(sc.dialog.config().verbosity, Verbosity::Expert);
+    // Expert phrasing from now on: no "Say yes or no." hint.
+    assert_eq!(
+        sc.hear("take me to room 104"),
+        s(&["Room 104. Shall I take you there?"])
+    );
+    sc.hear("no");
+    assert_eq!(
+        sc.hear("more detail"),
+        s(&["More detail: I will tell you about places you pass."])
+    );
+    assert_eq!(sc.dialog.config().verbosity, Verbosity::Novice);
+}
+
+#[test]
+fn what_is_around_me_names_the_places_within_5_metres_by_clock() {
+    let mut sc = Script::new(expert());
+    sc.ev(Event::Start);
+    assert_eq!(
+        sc.hear("what is around me"),
+        s(&["I don't know where you are yet. I am looking for a marker."])
+    );
+    // At x = 7.8 facing east: room 103 (9, 1.5) ahead left, room 102 (6, −1.5) behind
+    // right, room 104 (12, −1.5) ahead right; room 101 (3, 1.5) is 5.03 m away, out.
+    sc.pose(7.8, 0.0, 0.0, 1.0);
+    assert_eq!(
+        sc.hear("what is around me"),
+        s(&[
+            "Around you: room 103 at 10 o'clock, 2 metres; room 102 at 5 o'clock, 2 metres; room 104 at 1 o'clock, 4 metres."
+        ])
+    );
+    sc.pose(40.0, 20.0, 0.0, 1.2);
+    assert_eq!(
+        sc.hear("what is near me"),
+        s(&["There is no place within 5 metres of you."])
+    );
+}
+
+#[test]
+fn pause_stops_movement_prompts_until_resume() {
+    let mut sc = guiding_to_104(expert());
+    sc.pose(3.0, 0.0, 0.0, 0.2);
+    assert_eq!(
+        sc.hear("pause guidance"),
+        s(&["Guidance paused. Please stand still. Say resume when you are ready."])
+    );
+    assert!(sc.dialog.paused());
+    // Turned away while paused: nothing is said about it.
+    assert_eq!(sc.pose(3.0, 0.0, NORTH, 1.0), s(&[]));
+    assert_eq!(sc.pose(3.0, 0.0, NORTH, 2.0), s(&[]));
+    assert_eq!(
+        sc.hear("resume guidance"),
+        s(&["Resuming guidance.", "Turn slowly right."])
+    );
+    assert!(!sc.dialog.paused());
+    // Not guiding: pause says so.
+    let mut sc = Script::new(expert());
+    sc.ev(Event::Start);
+    assert_eq!(
+        sc.hear("pause guidance"),
+        s(&["You are not being guided. Where would you like to go?"])
+    );
 }
 
 #[test]
@@ -901,7 +1044,9 @@ fn busy_help_and_how_far_during_guidance() {
     assert_eq!(sc.hear("how far"), s(&["Room 104 is about 6 metres away."]));
     assert_eq!(
         sc.hear("help"),
-        s(&["You can say: repeat, how far, where am I, or cancel."])
+        s(&[
+            "You can say: repeat, how far, where am I, what is around me, pause guidance, speak faster or slower, louder or quieter, or cancel."
+        ])
     );
     assert_eq!(sc.hear("yes"), s(&[]));
 }

@@ -69,6 +69,15 @@ fn fixed_sentences() -> Vec<(&'static str, Intent)> {
         ("option one", Choose { index: 0 }),
         ("option two", Choose { index: 1 }),
         ("option three", Choose { index: 2 }),
+        ("what is around me", AroundMe),
+        ("speak faster", SpeechRate { faster: true }),
+        ("speak slower", SpeechRate { faster: false }),
+        ("louder", Volume { louder: true }),
+        ("quieter", Volume { louder: false }),
+        ("more detail", Detail { more: true }),
+        ("less detail", Detail { more: false }),
+        ("pause guidance", Pause),
+        ("resume guidance", Resume),
     ]
 }
 

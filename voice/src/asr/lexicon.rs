@@ -372,6 +372,18 @@ mod tests {
 ;;; a comment line
 # another comment
 yes Y EH S
+speak S P IY K
+faster F AE S T ER
+slower S L OW ER
+louder L AW D ER
+quieter K W AY AH T ER
+more M AO R
+less L EH S
+detail D IH T EY L
+pause P AO Z
+guidance G AY D AH N S
+resume R IH Z UW M
+around ER AW N D
 yeah Y AE
 please P L IY Z
 correct K ER EH K T

@@ -166,6 +166,10 @@ pub struct PocketSphinxConfig {
     /// Results with a lower confidence are reported as rejected (confidence 0).
     /// Default 0: only the rejection above, which maps onto confidence 0 … 1 above it.
     pub min_confidence: f32,
+    /// Score over every frame of the utterance (the method before the noise work, for
+    /// side-by-side evaluation) instead of over the frames the grammar's path spends on
+    /// words.
+    pub score_all_frames: bool,
 }
 
 impl Default for PocketSphinxConfig {
@@ -178,6 +182,7 @@ impl Default for PocketSphinxConfig {
             reject_questions_below_per_frame: -22.0,
             reject_requests_below_per_frame: -23.5,
             min_confidence: 0.0,
+            score_all_frames: false,
         }
     }
 }

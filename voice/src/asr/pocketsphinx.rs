@@ -39,7 +39,7 @@ use std::path::Path;
 use std::ptr;
 
 use crate::asr::{AsrError, Grammar, Heard, PocketSphinxConfig, Recognizer};
-use crate::intent::Intent;
+use crate::intent::Stakes;
 
 /// Opaque `ps_decoder_t`.
 #[repr(C)]
@@ -93,6 +93,8 @@ unsafe extern "C" {
     fn ps_get_n_frames(ps: *mut PsDecoder) -> c_int;
     fn ps_seg_iter(ps: *mut PsDecoder) -> *mut PsSeg;
     fn ps_seg_next(seg: *mut PsSeg) -> *mut PsSeg;
+    fn ps_seg_word(seg: *mut PsSeg) -> *const c_char;
+    fn ps_seg_frames(seg: *mut PsSeg, out_sf: *mut c_int, out_ef: *mut c_int);
     fn ps_seg_prob(
         seg: *mut PsSeg,
         out_ascr: *mut i32,
@@ -265,14 +267,29 @@ impl Decoder {
         // SAFETY: live decoder.
         let frames = unsafe { ps_get_n_frames(self.ps) }.max(0);
         let mut ascr_sum = 0i64;
+        let mut segments = Vec::new();
         // SAFETY: the iterator comes from the live decoder and is advanced to its end,
-        // where `ps_seg_next` frees it and returns NULL; the out pointers are valid.
+        // where `ps_seg_next` frees it and returns NULL; the out pointers are valid; the
+        // word string belongs to the decoder and is copied at once.
         unsafe {
             let mut seg = ps_seg_iter(self.ps);
             while !seg.is_null() {
                 let (mut ascr, mut lscr, mut lback) = (0i32, 0i32, 0i32);
                 ps_seg_prob(seg, &mut ascr, &mut lscr, &mut lback);
                 ascr_sum += i64::from(ascr);
+                let (mut sf, mut ef) = (0 as c_int, 0 as c_int);
+                ps_seg_frames(seg, &mut sf, &mut ef);
+                let w = ps_seg_word(seg);
+                let word = if w.is_null() {
+                    String::new()
+                } else {
+                    CStr::from_ptr(w).to_string_lossy().into_owned()
+                };
+                segments.push(Segment {
+                    word,
+                    frames: (sf, ef),
+                    ascr: i64::from(ascr),
+                });
                 seg = ps_seg_next(seg);
             }
         }
@@ -281,6 +298,7 @@ impl Decoder {
             score: i64::from(score),
             ascr: ascr_sum,
             frames: frames as u32,
+            segments,
         })
     }
 }
@@ -303,6 +321,56 @@ struct Decoded {
     score: i64,
     ascr: i64,
     frames: u32,
+    segments: Vec<Segment>,
+}
+
+/// One word (or phone, or silence) of a decoder's best path.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Segment {
+    word: String,
+    /// First and last frame, inclusive.
+    frames: (i32, i32),
+    ascr: i64,
+}
+
+/// True for the segments that are not speech: silence, sentence marks, fillers, noise.
+fn is_filler(word: &str) -> bool {
+    word.starts_with(['<', '[', '+']) || word == "SIL"
+}
+
+/// The log-likelihood ratio per frame over the frames the grammar's path spends on
+/// words: the grammar's acoustic score of its words against the phone loop's score of
+/// the same frames. Silence and noise around and between the words are left out, where
+/// both decoders explain the audio alike in quiet, and where in noise the phone loop
+/// explains the noise better than the grammar's silence model — which made a sentence's
+/// score depend on how much noise the endpointer kept around it.
+fn speech_llr(grammar: &Decoded, phone: &Decoded) -> Option<f64> {
+    let words: Vec<&Segment> = grammar
+        .segments
+        .iter()
+        .filter(|s| !is_filler(&s.word) && s.frames.1 >= s.frames.0)
+        .collect();
+    let frames: i64 = words
+        .iter()
+        .map(|s| i64::from(s.frames.1 - s.frames.0 + 1))
+        .sum();
+    if frames == 0 {
+        return None;
+    }
+    let inside = |f: i32| words.iter().any(|w| w.frames.0 <= f && f <= w.frames.1);
+    let g: i64 = words.iter().map(|s| s.ascr).sum();
+    // Each phone segment counts in the proportion of its frames inside the words.
+    let p: f64 = phone
+        .segments
+        .iter()
+        .filter(|s| s.frames.1 >= s.frames.0)
+        .map(|s| {
+            let n = s.frames.1 - s.frames.0 + 1;
+            let k = (s.frames.0..=s.frames.1).filter(|&f| inside(f)).count();
+            s.ascr as f64 * k as f64 / f64::from(n)
+        })
+        .sum();
+    Some((g as f64 - p) / frames as f64)
 }
 
 /// The scores behind the last result, for tuning and logs.
@@ -341,16 +409,10 @@ struct Thresholds {
 
 impl Thresholds {
     fn for_text(&self, text: &str) -> f64 {
-        match crate::intent::parse(text) {
-            Intent::GoTo { .. } | Intent::Nearest { .. } => self.requests,
-            Intent::WhereAmI
-            | Intent::Repeat
-            | Intent::Help
-            | Intent::HowFar
-            | Intent::WhatNext => self.questions,
-            Intent::Yes | Intent::No | Intent::Choose { .. } | Intent::Cancel | Intent::Unknown => {
-                self.strict
-            }
+        match crate::intent::parse(text).stakes() {
+            Stakes::Request => self.requests,
+            Stakes::Question => self.questions,
+            Stakes::Setting | Stakes::Acting => self.strict,
         }
     }
 }
@@ -362,6 +424,8 @@ pub struct PocketSphinx {
     phone: Option<(Decoder, Thresholds)>,
     /// The sentences that are accepted.
     phrases: std::collections::HashSet<String>,
+    /// The score over every frame (the method before the noise work).
+    score_all_frames: bool,
     in_utterance: bool,
     last: Scores,
 }
@@ -432,6 +496,7 @@ impl PocketSphinx {
             grammar: g,
             phone,
             phrases: grammar.phrases().into_iter().collect(),
+            score_all_frames: cfg.score_all_frames,
             in_utterance: false,
             last: Scores::default(),
         })
@@ -497,18 +562,22 @@ impl Recognizer for PocketSphinx {
         let p = self.phone.as_mut().map(|(p, t)| (p.finish(), *t));
         let g = g?;
         let in_grammar = self.phrases.contains(&g.text);
-        let (phone_ascr, llr_per_frame, confidence) = match p {
+        let (phone_ascr, llr_per_frame, llr_all_frames, confidence) = match p {
             Some((p, thresholds)) => {
                 let p = p?;
-                let llr = if g.frames == 0 || !in_grammar {
-                    f64::NEG_INFINITY
+                let (all, speech) = if g.frames == 0 || !in_grammar {
+                    (f64::NEG_INFINITY, f64::NEG_INFINITY)
                 } else {
-                    (g.ascr - p.ascr) as f64 / f64::from(g.frames)
+                    (
+                        (g.ascr - p.ascr) as f64 / f64::from(g.frames),
+                        speech_llr(&g, &p).unwrap_or(f64::NEG_INFINITY),
+                    )
                 };
+                let llr = if self.score_all_frames { all } else { speech };
                 let threshold = thresholds.for_text(&g.text);
-                (p.ascr, llr, Self::confidence(llr, threshold))
+                (p.ascr, llr, all, Self::confidence(llr, threshold))
             }
-            None => (0, 0.0, if in_grammar { 1.0 } else { 0.0 }),
+            None => (0, 0.0, 0.0, if in_grammar { 1.0 } else { 0.0 }),
         };
         let p = Decoded {
             ascr: phone_ascr,
@@ -521,6 +590,7 @@ impl Recognizer for PocketSphinx {
             grammar_score = g.score,
             frames = g.frames,
             llr_per_frame,
+            llr_all_frames,
             confidence,
             "pocketsphinx"
         );

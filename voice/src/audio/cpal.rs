@@ -927,6 +927,10 @@ impl Speaker for PlaybackSpeaker {
         self.out.stop();
         Ok(())
     }
+
+    fn adjust(&mut self, voice: crate::speech::VoiceAdjust) {
+        self.synth.adjust(voice);
+    }
 }
 
 #[cfg(test)]

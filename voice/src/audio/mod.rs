@@ -7,6 +7,7 @@
 
 #[cfg(feature = "cpal")]
 pub mod cpal;
+pub mod mix;
 pub mod resample;
 pub mod streaming;
 pub mod wav;

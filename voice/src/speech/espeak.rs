@@ -81,6 +81,8 @@ pub struct EspeakSynthesizer {
     rate_wpm: u32,
     pitch: Option<u8>,
     sample_rate: u32,
+    /// The wearer's changes to rate and volume.
+    adjust: super::VoiceAdjust,
 }
 
 impl EspeakSynthesizer {
@@ -99,6 +101,7 @@ impl EspeakSynthesizer {
             rate_wpm: cfg.clamped_rate_wpm(),
             pitch: cfg.clamped_pitch(),
             sample_rate,
+            adjust: super::VoiceAdjust::default(),
         };
         synth.set_voice(&cfg.voice)?;
         Ok(synth)
@@ -179,6 +182,10 @@ impl Synthesizer for EspeakSynthesizer {
         "espeak"
     }
 
+    fn adjust(&mut self, voice: super::VoiceAdjust) {
+        self.adjust = voice;
+    }
+
     fn synthesize(&mut self, text: &str) -> Result<Pcm, SpeakError> {
         let c = CString::new(text.replace('\0', " ")).map_err(|e| SpeakError::Speak {
             backend: "espeak",
@@ -187,7 +194,13 @@ impl Synthesizer for EspeakSynthesizer {
         })?;
         let eng = lock(engine()?)?;
         apply_voice(&self.voice)?;
-        set_parameter(es::espeak_PARAMETER_espeakRATE, self.rate_wpm as c_int)?;
+        let rate = (self.rate_wpm as f32 * self.adjust.rate).round() as u32;
+        let rate = rate.clamp(super::MIN_RATE_WPM, super::MAX_RATE_WPM);
+        set_parameter(es::espeak_PARAMETER_espeakRATE, rate as c_int)?;
+        set_parameter(
+            es::espeak_PARAMETER_espeakVOLUME,
+            (100.0 * self.adjust.volume).round().clamp(0.0, 200.0) as c_int,
+        )?;
         set_parameter(
             es::espeak_PARAMETER_espeakPITCH,
             self.pitch.map_or(NORMAL_PITCH, c_int::from),

@@ -87,6 +87,27 @@ pub trait Synthesizer: Send {
     fn name(&self) -> &str;
     /// Renders `text` as mono 16-bit audio (at the engine's own rate).
     fn synthesize(&mut self, text: &str) -> Result<Pcm, SpeakError>;
+    /// Speaks the next prompts faster or slower, louder or quieter than configured
+    /// (the wearer asked: "speak faster"). Engines that cannot ignore it.
+    fn adjust(&mut self, _voice: VoiceAdjust) {}
+}
+
+/// The wearer's changes to the voice: factors on the configured rate and volume.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VoiceAdjust {
+    /// Speaking rate, times the configured rate.
+    pub rate: f32,
+    /// Volume, times the configured volume.
+    pub volume: f32,
+}
+
+impl Default for VoiceAdjust {
+    fn default() -> Self {
+        Self {
+            rate: 1.0,
+            volume: 1.0,
+        }
+    }
 }
 
 /// Text to sound in the room, now.
@@ -99,6 +120,9 @@ pub trait Speaker: Send {
     fn is_speaking(&mut self) -> bool;
     /// Cuts off what is being said (barge-in, or a safety prompt).
     fn stop(&mut self) -> Result<(), SpeakError>;
+    /// Speaks the next prompts faster or slower, louder or quieter than configured.
+    /// Speakers that cannot ignore it.
+    fn adjust(&mut self, _voice: VoiceAdjust) {}
 }
 
 pub mod conformance;
