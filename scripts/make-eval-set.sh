@@ -128,7 +128,9 @@ synth() {
       printf '%s\n' "$text" | text2wave -eval "(voice_$voice)" \
         -eval "(Parameter.set 'Duration_Stretch $(stretch "$speed"))" -o "$tmp/raw.wav" ;;
   esac
-  sox -R "$tmp/raw.wav" "${fmt[@]}" "$dst" norm -3
+  # Written beside, then renamed: an interrupted run never leaves half a file.
+  sox -R "$tmp/raw.wav" "${fmt[@]}" "$tmp/out.wav" norm -3
+  mv "$tmp/out.wav" "$dst"
 }
 
 manifest="$out/manifest.tsv"

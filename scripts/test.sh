@@ -28,11 +28,12 @@ missing=()
 if [ ! -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ]; then missing+=(fonts-dejavu-core); fi
 # The voice features (all-features runs) need PocketSphinx with its US English model and
 # test data, libespeak-ng, speech-dispatcher with its espeak-ng module, ALSA headers, and
-# sox + espeak-ng for the fixtures script.
+# sox + espeak-ng for the fixtures script; flite and festival with three voices for the
+# speech evaluation set (scripts/make-eval-set.sh).
 for pkg in libopencv-dev clang libclang-dev pkg-config \
   libpocketsphinx-dev pocketsphinx-en-us pocketsphinx-testdata \
   espeak-ng libespeak-ng-dev speech-dispatcher speech-dispatcher-espeak-ng libspeechd-dev \
-  libasound2-dev sox; do
+  libasound2-dev sox flite festival festvox-kallpc16k festvox-kdlpc16k festvox-us-slt-hts; do
   if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
     missing+=("$pkg")
   fi
@@ -54,6 +55,14 @@ step "libvosk (PyPI wheel vosk==0.3.45)"
 # $VOSK_LIB_DIR (search path + rpath). Fetched once into the cache.
 export VOSK_LIB_DIR="${VOSK_LIB_DIR:-$HOME/.cache/waymark-vosk/0.3.45}"
 scripts/fetch-vosk.sh "$VOSK_LIB_DIR"
+
+step "speech evaluation set"
+# Synthesised once into the cache (about 4 minutes, 66 MB); the speech tests score its
+# held-out part.
+export WAYMARK_EVAL_DIR="${WAYMARK_EVAL_DIR:-$HOME/.cache/waymark-eval/v1}"
+if [ ! -s "$WAYMARK_EVAL_DIR/manifest.tsv" ]; then
+  scripts/make-eval-set.sh "$WAYMARK_EVAL_DIR" 2>/dev/null | tail -n 1
+fi
 
 step "format"
 cargo fmt --all --check

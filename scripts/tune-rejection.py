@@ -22,24 +22,32 @@ FIELD = re.compile(r'(\w+)=("(?:[^"\\]|\\.)*"|\S+)')
 
 def utterance_scores(log_path):
     out = []
+    worst = float("-inf")
     for line in open(log_path, encoding="utf-8", errors="replace"):
         line = ANSI.sub("", line)
+        if "worst_word=" in line:
+            worst = float(dict(FIELD.findall(line))["worst_word"])
+            continue
         if "llr_per_frame=" not in line:
             continue
         f = dict(FIELD.findall(line))
-        out.append((float(f["llr_per_frame"]), float(f["llr_all_frames"])))
+        out.append((f["text"].strip('"'), float(f["llr_per_frame"]), float(f["llr_all_frames"]), worst))
+        worst = float("-inf")
     return out
 
 
 def load(base):
     rows = [json.loads(l) for l in open(base + ".json")]
     scores = utterance_scores(base + ".log")
+    # Utterances the endpointer discarded were decoded too (and logged): skip log lines
+    # until the words match.
     k = 0
     for r in rows:
         for u in r["all"]:
-            u["llr"], u["llr_all"] = scores[k]
+            while scores[k][0] != u["heard"]:
+                k += 1
+            _, u["llr"], u["llr_all"], u["worst"] = scores[k]
             k += 1
-    assert k == len(scores), (base, k, len(scores))
     return rows
 
 
@@ -49,7 +57,11 @@ def outcome(row, t, which="llr"):
         if not u["heard"] or u["means"] == "unknown":
             continue
         llr = u[which]
-        if llr >= t[u["stakes"]]:
+        ok = llr >= t[u["stakes"]]
+        if u["stakes"] == "acting":
+            # Acting words must also have no badly matched word.
+            ok = ok and u["worst"] >= t.get("acting_worst", float("-inf"))
+        if ok:
             acted.append((u, "act"))
         elif u["stakes"] == "request" and u["destination"] and llr >= t["ask"]:
             acted.append((u, "ask"))
@@ -84,7 +96,7 @@ def table(conds, t, which="llr"):
 def main():
     conds = [(b.split("/")[-1], load(b)) for b in sys.argv[1:]]
     rows = [r for _, rows in conds for r in rows]
-    which = "llr"
+    which = sys.argv[0] and (__import__("os").environ.get("WHICH", "llr"))
     # Acting: above every out-of-grammar utterance that reads as an acting intent.
     oog_acting = [
         u[which]
@@ -93,9 +105,18 @@ def main():
         for u in r["all"]
         if u["heard"] and u["stakes"] == "acting" and u["means"] != "unknown"
     ]
+    # Acting: the worst word's ratio above every acting reading that is not what was
+    # said (out of grammar, or another in-grammar sentence), plus a margin.
     margin = 1.0
-    t = {"acting": max(oog_acting) + margin if oog_acting else -10.0}
-    print(f"acting: highest out-of-grammar acting score {max(oog_acting):.2f} → threshold {t['acting']:.2f}")
+    bad_worst = [
+        u["worst"]
+        for r in rows
+        for u in r["all"]
+        if u["heard"] and u["stakes"] == "acting" and u["means"] != "unknown"
+        and (not r["in_grammar"] or u["key"] != r["said_key"])
+    ]
+    t = {"acting": -40.0, "acting_worst": max(bad_worst) + margin}
+    print(f"acting: highest wrong acting worst-word score {max(bad_worst):.2f} → {t['acting_worst']:.2f}")
     grid = [x / 2 for x in range(-80, 1)]
     n_in = sum(1 for r in rows if r["in_grammar"])
     for cls in ["setting", "question", "request"]:

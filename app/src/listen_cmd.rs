@@ -318,34 +318,35 @@ pub fn json_line(s: &Scored, dialog: &Dialog) -> serde_json::Value {
         Some(Decision::Ask) => ("asked: below the accept threshold".to_owned(), false),
         Some(Decision::Reject(r)) => (r.words().to_owned(), false),
     };
-    let intent = u.and_then(|u| u.intent()).map(|i| i.name());
-    let mut v = json!({
-        "file": s.item.path.display().to_string(),
-        "heard": u.map_or("", |u| u.heard.as_str()),
-        "confidence": u.map_or(0.0, |u| f64::from(u.confidence)),
-        "accepted": accepted,
-        "reason": reason,
-        "intent": intent,
-        "utterances": s.utterances.len(),
-        "speech_s": u.map(|u| [u.speech_s.0, u.speech_s.1]),
-        "decode_ms": u.map(|u| u.decode_ms),
-        "rtf": s.wall_s / s.duration_s.max(1e-9),
-    });
+    let mut m = serde_json::Map::new();
+    let mut put = |k: &str, v: serde_json::Value| {
+        m.insert(k.to_owned(), v);
+    };
+    put("file", json!(s.item.path.display().to_string()));
+    put("heard", json!(u.map_or("", |u| u.heard.as_str())));
+    put(
+        "confidence",
+        json!(u.map_or(0.0, |u| f64::from(u.confidence))),
+    );
+    put("accepted", json!(accepted));
+    put("reason", json!(reason));
+    put(
+        "intent",
+        json!(u.and_then(|u| u.intent()).map(|i| i.name())),
+    );
+    put("utterances", json!(s.utterances.len()));
+    put("speech_s", json!(u.map(|u| [u.speech_s.0, u.speech_s.1])));
+    put("decode_ms", json!(u.map(|u| u.decode_ms)));
+    put("rtf", json!(s.wall_s / s.duration_s.max(1e-9)));
     if let Some(u) = u.filter(|u| u.intent().is_some()) {
-        let m = v.as_object_mut().expect("an object");
         if let Some(d) = &u.interpretation.destination {
-            m.insert("destination".into(), json!(d));
+            put("destination", json!(d));
         }
         match &u.interpretation.intent {
             Intent::Nearest { category } => {
-                m.insert(
-                    "category".into(),
-                    json!(format!("{category:?}").to_lowercase()),
-                );
+                put("category", json!(format!("{category:?}").to_lowercase()));
             }
-            Intent::Choose { index } => {
-                m.insert("choice".into(), json!(index));
-            }
+            Intent::Choose { index } => put("choice", json!(index)),
             _ => {}
         }
     }
@@ -364,20 +365,17 @@ pub fn json_line(s: &Scored, dialog: &Dialog) -> serde_json::Value {
             })
         })
         .collect();
-    v.as_object_mut()
-        .expect("an object")
-        .insert("all".into(), json!(all));
+    put("all", json!(all));
     if let (Some(t), Some(o)) = (&s.item.truth, s.outcome) {
-        let m = v.as_object_mut().expect("an object");
-        m.insert("said".into(), json!(t.text));
-        m.insert(
-            "said_key".into(),
+        put("said", json!(t.text));
+        put(
+            "said_key",
             json!(meaning_key(&dialog.interpret(&t.text, 1.0))),
         );
-        m.insert("in_grammar".into(), json!(t.in_grammar));
-        m.insert("outcome".into(), json!(format!("{o:?}")));
+        put("in_grammar", json!(t.in_grammar));
+        put("outcome", json!(format!("{o:?}")));
     }
-    v
+    serde_json::Value::Object(m)
 }
 
 /// A string that is equal for two readings that mean the same thing (for tuning).

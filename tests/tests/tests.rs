@@ -14,6 +14,8 @@
 //!   every edge and running OpenCV's detector (feature `opencv`).
 //! - `sites`: a building that is not the demo (the Willow Garage office with its
 //!   destinations file), prepared once for the tests that walk through it.
+//! - `speech`: every new voice command from a WAV; the held-out evaluation set never
+//!   acts on speech outside the grammar (feature `pocketsphinx`).
 
 mod demo;
 #[cfg(all(feature = "pocketsphinx", feature = "espeak"))]
@@ -24,3 +26,5 @@ mod plan;
 #[cfg(feature = "opencv")]
 mod rendered;
 mod sites;
+#[cfg(feature = "pocketsphinx")]
+mod speech;

@@ -58,7 +58,8 @@ pub struct Heard {
     /// The transcript, lowercase words. For rejected speech, the best guess (for the
     /// log and the transcript; the dialog does not act on it).
     pub text: String,
-    /// Confidence in `[0, 1]`; 0 for rejected speech.
+    /// Confidence in `[0, 1]`; 0 for rejected speech. PocketSphinx reports a doubtful
+    /// request at 0.25–0.5, which the dialog asks about instead of acting on.
     pub confidence: f32,
 }
 
@@ -137,7 +138,7 @@ pub trait Recognizer: Send {
 pub const DEBIAN_MODEL_DIR: &str = "/usr/share/pocketsphinx/model/en-us";
 
 /// The default of [`PocketSphinxConfig::reject_below_per_frame`].
-pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -16.5;
+pub const DEFAULT_REJECT_BELOW_PER_FRAME: f64 = -4.0;
 
 /// Settings of PocketSphinx: `backend = "pocketsphinx"`. Every field has a default
 /// (Debian's model paths), so `backend` alone works.
@@ -152,24 +153,33 @@ pub struct PocketSphinxConfig {
     pub phone_lm_path: PathBuf,
     /// Rejection: the acoustic log-likelihood ratio of the grammar path against a free
     /// phone loop, per 10 ms frame (score units; 0 means the grammar explains the audio
-    /// as well as free phones). This threshold is for the sentences that act at once:
-    /// answers (yes, no, "the first one") and cancel/stop; below it they are rejected.
-    /// `None`: no phone-loop pass (a grammar result is always accepted). Tuned on
-    /// `tests/fixtures/wav`.
+    /// as well as free phones). This threshold is for the sentences that act at once —
+    /// answers (yes, no, "the first one"), cancel/stop, pause/resume — and applies to the
+    /// sentence's *worst-matched word* (its own frames against the phone loop's): one
+    /// forced word rejects it. `None`: no phone-loop pass (a grammar result is always
+    /// accepted). Tuned on the tune split of the evaluation set
+    /// (`scripts/tune-rejection.py`): the highest worst-word score of a wrong acting
+    /// reading there, −4.98, plus a margin of 1.
     pub reject_below_per_frame: Option<f64>,
+    /// The threshold for voice settings (speak faster, louder, less detail).
+    pub reject_settings_below_per_frame: f64,
     /// The threshold for questions the wearer asks (where am I, repeat, help, how far,
     /// what is next): a false accept only makes waymark say something.
     pub reject_questions_below_per_frame: f64,
     /// The threshold for requests to go somewhere: a false accept only makes waymark ask
     /// "Shall I take you there?", which needs a "yes" at the strict threshold.
     pub reject_requests_below_per_frame: f64,
+    /// Requests scoring from this up to the requests' threshold are reported as doubtful
+    /// (confidence 0.25–0.5), and the dialog asks "Did you say …?". At or above the
+    /// requests' threshold: no doubtful band (refused).
+    pub ask_requests_above_per_frame: f64,
     /// Results with a lower confidence are reported as rejected (confidence 0).
     /// Default 0: only the rejection above, which maps onto confidence 0 … 1 above it.
     pub min_confidence: f32,
-    /// Score over every frame of the utterance (the method before the noise work, for
-    /// side-by-side evaluation) instead of over the frames the grammar's path spends on
-    /// words.
-    pub score_all_frames: bool,
+    /// The method before the noise work, for side-by-side evaluation: acting sentences
+    /// judged by the average ratio over the utterance like the others, not by their
+    /// worst-matched word. `docs/eval/old-method.toml` sets it with the old thresholds.
+    pub acting_by_average: bool,
 }
 
 impl Default for PocketSphinxConfig {
@@ -179,10 +189,12 @@ impl Default for PocketSphinxConfig {
             dict_path: PathBuf::from(DEBIAN_MODEL_DIR).join("cmudict-en-us.dict"),
             phone_lm_path: PathBuf::from(DEBIAN_MODEL_DIR).join("en-us-phone.lm.bin"),
             reject_below_per_frame: Some(DEFAULT_REJECT_BELOW_PER_FRAME),
+            reject_settings_below_per_frame: -16.5,
             reject_questions_below_per_frame: -22.0,
             reject_requests_below_per_frame: -23.5,
+            ask_requests_above_per_frame: -28.0,
             min_confidence: 0.0,
-            score_all_frames: false,
+            acting_by_average: false,
         }
     }
 }

@@ -25,6 +25,15 @@
 //! the JSGF (a loop of common words) was tried and won even on clean in-grammar speech
 //! whatever its weight; it is not used.
 //!
+//! Since the noise work, the sentences that act at once (yes, no, a choice, cancel, stop,
+//! pause, resume) are judged by their *worst-matched word* instead: each word's score
+//! against the phone loop's score of the same frames. On the tune split of the evaluation
+//! set (`scripts/make-eval-set.sh`, `scripts/tune-rejection.py`) the average let 2 of 180
+//! out-of-grammar sentences through as acting commands in clean speech and 4 in pink noise
+//! at 10 dB; the worst word, at −4, none — at the cost of refusing more real answers,
+//! which the dialog then asks again. Requests between −28 and −23.5 are doubtful: the
+//! dialog asks "Did you say …?".
+//!
 //! A failed utterance never breaks the next: [`Recognizer::end`] ends both decoders'
 //! utterances whatever the first one's result, and each decoder remembers whether its
 //! utterance is still open, so that the next [`Recognizer::begin`] closes one that a
@@ -338,39 +347,38 @@ fn is_filler(word: &str) -> bool {
     word.starts_with(['<', '[', '+']) || word == "SIL"
 }
 
-/// The log-likelihood ratio per frame over the frames the grammar's path spends on
-/// words: the grammar's acoustic score of its words against the phone loop's score of
-/// the same frames. Silence and noise around and between the words are left out, where
-/// both decoders explain the audio alike in quiet, and where in noise the phone loop
-/// explains the noise better than the grammar's silence model — which made a sentence's
-/// score depend on how much noise the endpointer kept around it.
-fn speech_llr(grammar: &Decoded, phone: &Decoded) -> Option<f64> {
+/// The log-likelihood ratio per frame of the grammar path's worst-matched word: each
+/// word's acoustic score against the phone loop's score of the same frames. Speech outside
+/// the grammar forced onto a short answer ("the door is open" as "the fourth one") leaves
+/// at least one word that the phone loop explains far better, while the average over the
+/// utterance, diluted by the frames around the words, can still pass.
+fn worst_word_llr(grammar: &Decoded, phone: &Decoded) -> Option<f64> {
     let words: Vec<&Segment> = grammar
         .segments
         .iter()
         .filter(|s| !is_filler(&s.word) && s.frames.1 >= s.frames.0)
         .collect();
-    let frames: i64 = words
+    // The phone loop's score of frames `a..=b`: each phone segment counts in the
+    // proportion of its frames inside.
+    let phone_score = |a: i32, b: i32| -> f64 {
+        phone
+            .segments
+            .iter()
+            .filter(|s| s.frames.1 >= s.frames.0 && s.frames.1 >= a && s.frames.0 <= b)
+            .map(|s| {
+                let n = s.frames.1 - s.frames.0 + 1;
+                let k = s.frames.1.min(b) - s.frames.0.max(a) + 1;
+                s.ascr as f64 * f64::from(k) / f64::from(n)
+            })
+            .sum()
+    };
+    words
         .iter()
-        .map(|s| i64::from(s.frames.1 - s.frames.0 + 1))
-        .sum();
-    if frames == 0 {
-        return None;
-    }
-    let inside = |f: i32| words.iter().any(|w| w.frames.0 <= f && f <= w.frames.1);
-    let g: i64 = words.iter().map(|s| s.ascr).sum();
-    // Each phone segment counts in the proportion of its frames inside the words.
-    let p: f64 = phone
-        .segments
-        .iter()
-        .filter(|s| s.frames.1 >= s.frames.0)
-        .map(|s| {
-            let n = s.frames.1 - s.frames.0 + 1;
-            let k = (s.frames.0..=s.frames.1).filter(|&f| inside(f)).count();
-            s.ascr as f64 * k as f64 / f64::from(n)
+        .map(|w| {
+            let n = f64::from(w.frames.1 - w.frames.0 + 1);
+            (w.ascr as f64 - phone_score(w.frames.0, w.frames.1)) / n
         })
-        .sum();
-    Some((g as f64 - p) / frames as f64)
+        .reduce(f64::min)
 }
 
 /// The scores behind the last result, for tuning and logs.
@@ -399,20 +407,38 @@ pub struct Scores {
 /// say") or a request that is then confirmed, never a yes, a no or a cancel.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Thresholds {
-    /// Answers and cancel/stop: they act at once.
+    /// Answers, choices, cancel/stop, pause/resume: they act at once. Applied to the
+    /// worst-matched word (speech-frame scoring) or to the average (all-frame scoring).
     strict: f64,
+    /// Voice settings (faster, louder, less detail): easy to undo.
+    settings: f64,
     /// Questions: a false accept makes waymark say something.
     questions: f64,
     /// Requests to go somewhere: confirmed before anything happens.
     requests: f64,
+    /// Requests scoring from this up to `requests` are doubtful: reported with a
+    /// confidence of 0.25–0.5, which the dialog asks about ("Did you say …?").
+    ask_requests: f64,
 }
 
 impl Thresholds {
-    fn for_text(&self, text: &str) -> f64 {
+    /// The confidence of a sentence with these scores: the average ratio over the
+    /// utterance's frames, and that of its worst-matched word.
+    fn confidence(&self, text: &str, llr: f64, worst: f64, acting_by_average: bool) -> f32 {
         match crate::intent::parse(text).stakes() {
-            Stakes::Request => self.requests,
-            Stakes::Question => self.questions,
-            Stakes::Setting | Stakes::Acting => self.strict,
+            Stakes::Request => {
+                let ask = self.ask_requests;
+                if llr < self.requests && llr >= ask && ask < self.requests {
+                    (0.25 + 0.25 * (llr - ask) / (self.requests - ask)) as f32
+                } else {
+                    PocketSphinx::confidence(llr, self.requests)
+                }
+            }
+            Stakes::Question => PocketSphinx::confidence(llr, self.questions),
+            Stakes::Setting => PocketSphinx::confidence(llr, self.settings),
+            Stakes::Acting if acting_by_average => PocketSphinx::confidence(llr, self.strict),
+            // No word of it may be forced: the worst word's ratio decides.
+            Stakes::Acting => PocketSphinx::confidence(worst, self.strict.min(-1e-3)),
         }
     }
 }
@@ -424,8 +450,9 @@ pub struct PocketSphinx {
     phone: Option<(Decoder, Thresholds)>,
     /// The sentences that are accepted.
     phrases: std::collections::HashSet<String>,
-    /// The score over every frame (the method before the noise work).
-    score_all_frames: bool,
+    /// Acting sentences judged by the average like the others (the method before the
+    /// noise work), not by their worst word.
+    acting_by_average: bool,
     in_utterance: bool,
     last: Scores,
 }
@@ -480,8 +507,10 @@ impl PocketSphinx {
                     Decoder::new(&phone_args)?,
                     Thresholds {
                         strict: threshold,
-                        questions: cfg.reject_questions_below_per_frame.min(threshold),
-                        requests: cfg.reject_requests_below_per_frame.min(threshold),
+                        settings: cfg.reject_settings_below_per_frame,
+                        questions: cfg.reject_questions_below_per_frame,
+                        requests: cfg.reject_requests_below_per_frame,
+                        ask_requests: cfg.ask_requests_above_per_frame,
                     },
                 ))
             }
@@ -496,7 +525,7 @@ impl PocketSphinx {
             grammar: g,
             phone,
             phrases: grammar.phrases().into_iter().collect(),
-            score_all_frames: cfg.score_all_frames,
+            acting_by_average: cfg.acting_by_average,
             in_utterance: false,
             last: Scores::default(),
         })
@@ -562,20 +591,19 @@ impl Recognizer for PocketSphinx {
         let p = self.phone.as_mut().map(|(p, t)| (p.finish(), *t));
         let g = g?;
         let in_grammar = self.phrases.contains(&g.text);
-        let (phone_ascr, llr_per_frame, llr_all_frames, confidence) = match p {
+        let (phone_ascr, llr_per_frame, worst_word, confidence) = match p {
             Some((p, thresholds)) => {
                 let p = p?;
-                let (all, speech) = if g.frames == 0 || !in_grammar {
+                let (all, worst) = if g.frames == 0 || !in_grammar {
                     (f64::NEG_INFINITY, f64::NEG_INFINITY)
                 } else {
                     (
                         (g.ascr - p.ascr) as f64 / f64::from(g.frames),
-                        speech_llr(&g, &p).unwrap_or(f64::NEG_INFINITY),
+                        worst_word_llr(&g, &p).unwrap_or(f64::NEG_INFINITY),
                     )
                 };
-                let llr = if self.score_all_frames { all } else { speech };
-                let threshold = thresholds.for_text(&g.text);
-                (p.ascr, llr, all, Self::confidence(llr, threshold))
+                let c = thresholds.confidence(&g.text, all, worst, self.acting_by_average);
+                (p.ascr, all, worst, c)
             }
             None => (0, 0.0, 0.0, if in_grammar { 1.0 } else { 0.0 }),
         };
@@ -590,7 +618,7 @@ impl Recognizer for PocketSphinx {
             grammar_score = g.score,
             frames = g.frames,
             llr_per_frame,
-            llr_all_frames,
+            worst_word,
             confidence,
             "pocketsphinx"
         );
