@@ -12,6 +12,7 @@
 //! units = "metres"          # "metres", "feet", or { steps = { step_length_m = 0.7 } }
 //! verbosity = "novice"      # or "expert"
 //! stale_after_s = 0.5       # never more than 1 s: guidance on an older pose is refused
+//! turns = "degrees"         # corner turns: "Turn left, about 90 degrees."; or "clock"
 //!
 //! [guidance]
 //! heading_tolerance_deg = 25
@@ -19,6 +20,7 @@
 //! arrival_radius_m = 0.6
 //! off_route_m = 1.0
 //! lookahead_m = 1.5
+//! bear_cross_track_m = 0.75 # calm guidance: bear only when the drift would leave the corridor
 //!
 //! [walker]                  # the simulated wearer of `waymark demo`
 //! walk_speed_m_s = 1.0
@@ -82,6 +84,18 @@ pub struct GuidanceSection {
     pub lookahead_m: f64,
     /// Say "Stop." this long early, times the measured turning rate.
     pub stop_anticipation_s: f64,
+    /// A change of direction above this is a real turn (announced, said at the corner).
+    pub real_turn_deg: f64,
+    /// While walking, the cross-track error is predicted this far ahead.
+    pub bear_horizon_m: f64,
+    /// A predicted cross-track error above this asks for a bear.
+    pub bear_cross_track_m: f64,
+    /// Bears come at most once per this many seconds.
+    pub bear_min_interval_s: f64,
+    /// A bear brings the wearer back onto the route over about this distance.
+    pub bear_return_m: f64,
+    /// Calm guidance while walking: bears, corner turns taken walking, turns announced.
+    pub calm: bool,
 }
 
 impl Default for GuidanceSection {
@@ -95,6 +109,12 @@ impl Default for GuidanceSection {
             off_route_m: g.off_route_m,
             lookahead_m: g.lookahead_m,
             stop_anticipation_s: g.stop_anticipation_s,
+            real_turn_deg: g.real_turn_rad.to_degrees(),
+            bear_horizon_m: g.bear_horizon_m,
+            bear_cross_track_m: g.bear_cross_track_m,
+            bear_min_interval_s: g.bear_min_interval_s,
+            bear_return_m: g.bear_return_m,
+            calm: g.calm,
         }
     }
 }
@@ -110,6 +130,12 @@ impl GuidanceSection {
             off_route_m: self.off_route_m,
             lookahead_m: self.lookahead_m,
             stop_anticipation_s: self.stop_anticipation_s,
+            real_turn_rad: self.real_turn_deg.to_radians(),
+            bear_horizon_m: self.bear_horizon_m,
+            bear_cross_track_m: self.bear_cross_track_m,
+            bear_min_interval_s: self.bear_min_interval_s,
+            bear_return_m: self.bear_return_m,
+            calm: self.calm,
         }
     }
 }

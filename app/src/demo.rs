@@ -18,6 +18,7 @@ use nalgebra::Point2;
 use waymark_maps::bundle::MapBundle;
 use waymark_maps::pose::position;
 use waymark_pipeline::drive::{Ears, Entry, ScriptedWearer, TextMouth, TypedWearer};
+use waymark_pipeline::metrics::GuidanceMetrics;
 use waymark_pipeline::render::{Canvas, colour};
 
 use crate::config::Config;
@@ -171,13 +172,14 @@ pub fn report(walk: &Walk, interactive: bool) -> std::io::Result<()> {
             d,
             j.bumps,
             if j.bumps == 1 { "" } else { "s" }
-        ),
-        _ if interactive => crate::outln!("ended after {:.0} s of simulated time", j.duration_s),
+        )?,
+        _ if interactive => crate::outln!("ended after {:.0} s of simulated time", j.duration_s)?,
         _ => crate::outln!(
             "did not arrive within {:.0} s of simulated time",
             j.duration_s
-        ),
+        )?,
     }
+    crate::outln!("{}", GuidanceMetrics::of(j))
 }
 
 /// Writes the transcript and the picture of a walk into `out` (created here).

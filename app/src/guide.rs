@@ -309,6 +309,11 @@ pub fn run(cfg: &Config, args: &GuideArgs) -> anyhow::Result<()> {
                     args.out.join("transcript.txt").display()
                 )?;
             }
+            writeln!(
+                stdout,
+                "{}",
+                waymark_pipeline::metrics::GuidanceMetrics::of(j)
+            )?;
             if let Some(worst) = j
                 .latencies
                 .iter()

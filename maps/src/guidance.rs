@@ -7,6 +7,19 @@
 //! is turning is told to keep turning until within [`GuidanceConfig::turn_done_rad`] of
 //! the target, and one who is walking is told to turn again only when off by more than
 //! [`GuidanceConfig::heading_tolerance_rad`]. No words here: `waymark-voice` phrases them.
+//!
+//! **Calm guidance while walking.** A wearer who walks (the dialog says so with
+//! [`Guide::set_walking`]) is not stopped for every drift: the guide predicts the
+//! cross-track error [`GuidanceConfig::bear_horizon_m`] ahead (about three steps) from
+//! the position and heading relative to the route's segment, and only when that would
+//! leave the corridor the route keeps to ([`GuidanceConfig::bear_cross_track_m`]) asks
+//! for a [`Instruction::Bear`], a correction taken walking, at most once per
+//! [`GuidanceConfig::bear_min_interval_s`]. A change of direction of more than
+//! [`GuidanceConfig::real_turn_rad`] — a corner of the route, or a heading that went far
+//! off — is an [`Instruction::Turn`]: turn by about that angle and walk on; the guide then
+//! holds (no new correction) until the turn has settled. [`Guide::upcoming_turn`] tells
+//! the next corner ahead, so that it can be announced before it is reached. A standing
+//! wearer is turned in place with [`Instruction::Rotate`], as before.
 
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
@@ -31,6 +44,28 @@ pub enum Instruction {
     },
     /// The goal is reached.
     Arrive,
+    /// While walking: veer by this angle and keep walking (a drift correction).
+    Bear {
+        /// Signed angle, radians, left positive (below [`GuidanceConfig::real_turn_rad`]).
+        angle_rad: f64,
+    },
+    /// While walking: turn by about this angle (a corner of the route, or a heading too
+    /// far off to bear) and walk on.
+    Turn {
+        /// Signed angle, radians, left positive.
+        angle_rad: f64,
+    },
+}
+
+/// The next corner of the route ahead of a walking wearer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpcomingTurn {
+    /// Index of the waypoint where the route turns.
+    pub waypoint: usize,
+    /// Walking distance to it, metres.
+    pub distance_m: f64,
+    /// The change of direction there, radians, left positive.
+    pub angle_rad: f64,
 }
 
 /// The paper's three numbers for reaching one waypoint.
@@ -88,6 +123,26 @@ pub struct GuidanceConfig {
     /// rate and says stop early by `rate × stop_anticipation_s`, so the wearer ends up
     /// on the target heading instead of overshooting it. Zero disables anticipation.
     pub stop_anticipation_s: f64,
+    /// A change of direction above this is a real turn: at a waypoint it is announced
+    /// ahead and said at the corner ([`Instruction::Turn`]); a walking wearer's heading
+    /// correction above it is a turn too. Below it, corrections are bears.
+    pub real_turn_rad: f64,
+    /// While walking, the cross-track error is predicted this far ahead (about three
+    /// steps), metres.
+    pub bear_horizon_m: f64,
+    /// A predicted cross-track error above this asks for a bear, metres; less where the
+    /// wall on that side of the route ([`Route::sides`], over the next few steps) leaves
+    /// less than [`BODY_MARGIN_M`] (half a person's width and a margin) beyond it.
+    pub bear_cross_track_m: f64,
+    /// Bears come at most once per this many seconds (the wearer needs time to take one).
+    pub bear_min_interval_s: f64,
+    /// A bear aims to bring the wearer back to the route over about this distance,
+    /// metres: longer is gentler (fewer crossings of the line, fewer bears).
+    pub bear_return_m: f64,
+    /// Calm guidance while walking (bears, corner turns taken walking, turns announced
+    /// ahead; see the module docs). Off, a walking wearer is stopped and turned in place
+    /// for every heading error above the tolerance, as before.
+    pub calm: bool,
 }
 
 impl Default for GuidanceConfig {
@@ -100,9 +155,32 @@ impl Default for GuidanceConfig {
             off_route_m: 1.0,
             lookahead_m: 1.5,
             stop_anticipation_s: 0.5,
+            real_turn_rad: 40f64.to_radians(),
+            bear_horizon_m: 2.0,
+            bear_cross_track_m: 0.75,
+            bear_min_interval_s: 3.0,
+            bear_return_m: 6.0,
+            calm: false,
         }
     }
 }
+
+/// What a walking wearer keeps between the centre of their body and a wall: half a
+/// person's width (0.25 m) and a margin, metres.
+pub const BODY_MARGIN_M: f64 = 0.35;
+
+/// The least cross-track allowance, metres: in an aisle narrower than a person and two
+/// margins, bears keep the wearer this near the route line.
+const MIN_ALLOWANCE_M: f64 = 0.15;
+
+/// A walking wearer is left alone until this far from where they set off, metres.
+const SET_OFF_M: f64 = 0.3;
+
+/// Within this walking distance of the goal a turn is made in place, metres.
+const FINAL_APPROACH_M: f64 = 2.0;
+
+/// Bears smaller than this are not worth saying (radians, 5°).
+const MIN_BEAR_RAD: f64 = 0.087;
 
 /// Follows a route: which waypoint is next, and what to do now.
 #[derive(Clone, Debug)]
@@ -114,7 +192,82 @@ pub struct Guide {
     rotating: bool,
     arrived: bool,
     turn: Option<TurnTrack>,
+    /// The wearer walks (as the dialog told them), so corrections are taken walking.
+    walking: bool,
+    /// A turn taken walking that is still in progress.
+    hold: Option<TurnHold>,
+    /// When the last bear was asked for (or the wearer set off), seconds.
+    last_correction_s: Option<f64>,
+    /// True until the first walking update after standing: setting off counts as a
+    /// correction, so the first bear comes a spacing later.
+    starting: bool,
+    /// Where the wearer set off: no correction until they have walked [`SET_OFF_M`].
+    set_off: Option<Point2<f64>>,
+    /// The running mean of the cross-track error and relative heading while walking.
+    smooth: Option<Smoothed>,
 }
+
+/// A running mean of where a walking wearer is relative to the segment walked.
+#[derive(Clone, Copy, Debug)]
+struct Smoothed {
+    t_s: f64,
+    segment: usize,
+    cross_m: f64,
+    rel_rad: f64,
+}
+
+/// Time constant of the running mean of a walking wearer's cross-track error and
+/// heading, seconds.
+const SMOOTH_TAU_S: f64 = 0.4;
+
+/// A turn taken walking, until it has settled: the heading has been steady for a moment
+/// after turning at least half the way, or it never started, or it took too long.
+#[derive(Clone, Copy, Debug)]
+struct TurnHold {
+    start_s: f64,
+    angle_rad: f64,
+    turned_rad: f64,
+    last_heading_rad: f64,
+    steady_since_s: f64,
+    steady_heading_rad: f64,
+}
+
+impl TurnHold {
+    fn new(t: f64, heading_rad: f64, angle_rad: f64) -> Self {
+        Self {
+            start_s: t,
+            angle_rad,
+            turned_rad: 0.0,
+            last_heading_rad: heading_rad,
+            steady_since_s: t,
+            steady_heading_rad: heading_rad,
+        }
+    }
+
+    /// Feeds a pose's heading; true once the turn has settled.
+    fn settled(&mut self, t: f64, heading_rad: f64) -> bool {
+        self.turned_rad += crate::angle::difference(heading_rad, self.last_heading_rad);
+        self.last_heading_rad = heading_rad;
+        if crate::angle::difference(heading_rad, self.steady_heading_rad).abs() > HOLD_STEADY_RAD {
+            self.steady_since_s = t;
+            self.steady_heading_rad = heading_rad;
+        }
+        let elapsed = t - self.start_s;
+        let steady = t - self.steady_since_s >= HOLD_STEADY_S;
+        let half_way = self.turned_rad.abs() >= 0.5 * self.angle_rad.abs();
+        (steady && (half_way || elapsed >= HOLD_NEVER_STARTED_S))
+            || elapsed >= self.angle_rad.abs() / HOLD_MIN_RATE_RAD_S + HOLD_NEVER_STARTED_S
+    }
+}
+
+/// A heading that moves less than this (5°) in [`HOLD_STEADY_S`] is steady.
+const HOLD_STEADY_RAD: f64 = 0.087;
+/// Seconds of steady heading that end a turn taken walking.
+const HOLD_STEADY_S: f64 = 0.5;
+/// A turn that has not started after this long (seconds) is not waited for.
+const HOLD_NEVER_STARTED_S: f64 = 2.5;
+/// Nobody turns slower than this (20°/s) when asked to turn.
+const HOLD_MIN_RATE_RAD_S: f64 = 0.35;
 
 /// How a turn in progress has gone so far, to measure the wearer's turning rate.
 #[derive(Clone, Copy, Debug)]
@@ -145,7 +298,37 @@ impl Guide {
             rotating: false,
             arrived: false,
             turn: None,
+            walking: false,
+            hold: None,
+            last_correction_s: None,
+            smooth: None,
+            starting: true,
+            set_off: None,
         }
+    }
+
+    /// Tells the guide whether the wearer walks (told to go straight, to bear or to turn
+    /// at a corner) or stands. A walking wearer's corrections are bears and turns taken
+    /// walking; a standing one is turned in place ([`Instruction::Rotate`]).
+    pub fn set_walking(&mut self, walking: bool) {
+        if !walking {
+            self.hold = None;
+            self.smooth = None;
+            self.last_correction_s = None;
+            self.starting = true;
+            self.set_off = None;
+        }
+        self.walking = walking;
+    }
+
+    /// True while a turn taken walking ([`Instruction::Turn`]) has not settled.
+    pub fn turning_walking(&self) -> bool {
+        self.hold.is_some()
+    }
+
+    /// True while the guide takes the wearer as walking.
+    pub fn walking(&self) -> bool {
+        self.walking
     }
 
     /// The route being followed.
@@ -218,8 +401,13 @@ impl Guide {
             }
         }
         let target = wps[self.next];
-        let aim = self.aim_point(p, wps[self.next - 1], target);
         let leg = leg(pose, target, None);
+        if self.walking {
+            self.rotating = false;
+            self.turn = None;
+            return self.walking_instruction(pose, stamp_s, leg.dtrans_m);
+        }
+        let aim = self.aim_point(p, wps[self.next - 1], target);
         let aim_err = crate::angle::difference((aim - p).y.atan2((aim - p).x), heading(pose));
         let err = aim_err.abs();
         let h = heading(pose);
@@ -263,6 +451,156 @@ impl Guide {
                 distance_m: leg.dtrans_m,
             }
         }
+    }
+
+    /// The instruction for a walking wearer: hold while a turn settles; a turn for a
+    /// large change of direction; a bear when the predicted cross-track error leaves the
+    /// corridor; else straight on.
+    fn walking_instruction(
+        &mut self,
+        pose: &Pose2,
+        stamp_s: Option<f64>,
+        distance_m: f64,
+    ) -> Instruction {
+        let straight = Instruction::Straight { distance_m };
+        let h = heading(pose);
+        if std::mem::take(&mut self.starting) {
+            self.last_correction_s = stamp_s;
+            self.set_off = Some(position(pose));
+        }
+        // Until the wearer is under way, "Go straight" may still be playing.
+        if self
+            .set_off
+            .is_some_and(|at| (position(pose) - at).norm() < SET_OFF_M)
+        {
+            return straight;
+        }
+        self.set_off = None;
+        if let (Some(hold), Some(t)) = (self.hold.as_mut(), stamp_s) {
+            if !hold.settled(t, h) {
+                return straight;
+            }
+            self.hold = None;
+            self.smooth = None;
+        }
+        let wps = &self.route.waypoints;
+        let (prev, target) = (wps[self.next - 1], wps[self.next]);
+        let Some((raw_cross_m, raw_rel)) = cross_track(position(pose), h, prev, target) else {
+            return straight;
+        };
+        // One pose is noisy (a few degrees, a few centimetres): decide on a running mean
+        // over about `SMOOTH_TAU_S`, restarted on each segment.
+        let (cross_m, rel_heading) = match (self.smooth, stamp_s) {
+            (Some(sm), Some(t)) if sm.segment == self.next && t >= sm.t_s => {
+                let k = 1.0 - (-(t - sm.t_s) / SMOOTH_TAU_S).exp();
+                (
+                    sm.cross_m + k * (raw_cross_m - sm.cross_m),
+                    sm.rel_rad + k * crate::angle::difference(raw_rel, sm.rel_rad),
+                )
+            }
+            _ => (raw_cross_m, raw_rel),
+        };
+        self.smooth = stamp_s.map(|t| Smoothed {
+            t_s: t,
+            segment: self.next,
+            cross_m,
+            rel_rad: rel_heading,
+        });
+        let c = &self.config;
+        // Back onto the route line over `bear_return_m`, from the side the wearer is on.
+        let wanted = -(cross_m / c.bear_return_m.max(0.1)).atan();
+        let correction = crate::angle::difference(wanted, rel_heading);
+        let remaining_m = self.remaining_m(position(pose));
+        // Walking straight on brings the wearer within reach of the goal: no correction.
+        let to_goal = wps[wps.len() - 1] - position(pose);
+        let (ahead_m, abeam_m) = (
+            to_goal.x * h.cos() + to_goal.y * h.sin(),
+            (to_goal.y * h.cos() - to_goal.x * h.sin()).abs(),
+        );
+        if ahead_m > 0.0 && abeam_m < c.arrival_radius_m - 0.05 && ahead_m <= FINAL_APPROACH_M {
+            return straight;
+        }
+        if correction.abs() > c.real_turn_rad && remaining_m <= FINAL_APPROACH_M {
+            // The last steps need a precise heading: turned in place, stopped on it.
+            self.walking = false;
+            self.rotating = true;
+            return Instruction::Rotate {
+                angle_rad: correction,
+            };
+        }
+        if correction.abs() > c.real_turn_rad {
+            self.hold = stamp_s.map(|t| TurnHold::new(t, h, correction));
+            return Instruction::Turn {
+                angle_rad: correction,
+            };
+        }
+        let predicted_m = cross_m + c.bear_horizon_m * rel_heading.sin();
+        let spaced = match (stamp_s, self.last_correction_s) {
+            (Some(t), Some(last)) => t - last >= c.bear_min_interval_s,
+            _ => true,
+        };
+        // Near a corner the turn there re-aims the wearer.
+        let corner_near = self
+            .upcoming_turn(position(pose))
+            .is_some_and(|t| t.distance_m <= c.bear_horizon_m);
+        // The wall on the side the wearer drifts to, over the next few steps.
+        let along_m = (position(pose) - prev).dot(&(target - prev)) / (target - prev).norm();
+        let allowance_m = self
+            .route
+            .sides_between(self.next - 1, along_m - 0.5, along_m + c.bear_horizon_m)
+            .map_or(c.bear_cross_track_m, |(left_m, right_m)| {
+                let side_m = if predicted_m >= 0.0 { left_m } else { right_m };
+                (side_m - BODY_MARGIN_M)
+                    .clamp(MIN_ALLOWANCE_M, c.bear_cross_track_m.max(MIN_ALLOWANCE_M))
+            })
+            // Nearing the goal, closer to the line, so as to pass within reach of it.
+            .min((0.1 * remaining_m).max(0.5 * c.arrival_radius_m));
+        if predicted_m.abs() > allowance_m
+            && correction.abs() >= MIN_BEAR_RAD
+            && spaced
+            && !corner_near
+        {
+            self.last_correction_s = stamp_s;
+            return Instruction::Bear {
+                angle_rad: correction,
+            };
+        }
+        straight
+    }
+
+    /// The next real turn of the route (a change of direction above
+    /// [`GuidanceConfig::real_turn_rad`] at a waypoint) ahead of `p`, if any.
+    pub fn upcoming_turn(&self, p: Point2<f64>) -> Option<UpcomingTurn> {
+        let wps = &self.route.waypoints;
+        if self.arrived || self.next == 0 || self.next + 1 >= wps.len() {
+            return None;
+        }
+        let mut distance_m = (wps[self.next] - p).norm();
+        for i in self.next..wps.len() - 1 {
+            if i > self.next {
+                distance_m += (wps[i] - wps[i - 1]).norm();
+            }
+            let (a, b) = (wps[i] - wps[i - 1], wps[i + 1] - wps[i]);
+            if a.norm() <= 1e-9 || b.norm() <= 1e-9 {
+                continue;
+            }
+            let angle_rad = crate::angle::difference(b.y.atan2(b.x), a.y.atan2(a.x));
+            if angle_rad.abs() > self.config.real_turn_rad {
+                return Some(UpcomingTurn {
+                    waypoint: i,
+                    distance_m,
+                    angle_rad,
+                });
+            }
+        }
+        None
+    }
+
+    /// How far the wearer walks straight on from `p`: to the next real turn, else to
+    /// the goal, metres.
+    pub fn straight_on_m(&self, p: Point2<f64>) -> f64 {
+        self.upcoming_turn(p)
+            .map_or_else(|| self.remaining_m(p), |t| t.distance_m)
     }
 
     /// The point to aim at while walking from `prev` to `target`: `lookahead_m` along the
@@ -316,6 +654,26 @@ impl Guide {
 
 /// Stops are never anticipated by more than this (radians, 30°).
 const MAX_ANTICIPATION_RAD: f64 = std::f64::consts::FRAC_PI_6;
+
+/// The signed distance of `p` from the line through `a–b` (left of the direction of
+/// travel positive) and the heading relative to the segment's direction (radians, left
+/// positive); `None` for a degenerate segment.
+pub fn cross_track(
+    p: Point2<f64>,
+    heading_rad: f64,
+    a: Point2<f64>,
+    b: Point2<f64>,
+) -> Option<(f64, f64)> {
+    let ab = b - a;
+    let len = ab.norm();
+    if len <= 1e-9 {
+        return None;
+    }
+    let ap = p - a;
+    let cross_m = (ab.x * ap.y - ab.y * ap.x) / len;
+    let rel = crate::angle::difference(heading_rad, ab.y.atan2(ab.x));
+    Some((cross_m, rel))
+}
 
 /// Distance from `p` to the segment `a–b`.
 pub fn distance_to_segment(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
@@ -434,5 +792,107 @@ mod tests {
         let g = Guide::new(route, GuidanceConfig::default());
         assert!((g.distance_to_route(Point2::new(3.0, 2.0)) - 2.0).abs() < 1e-12);
         assert!((g.remaining_m(Point2::new(3.0, 0.0)) - 7.0).abs() < 1e-12);
+    }
+
+    fn calm() -> GuidanceConfig {
+        GuidanceConfig {
+            calm: true,
+            ..GuidanceConfig::default()
+        }
+    }
+
+    #[test]
+    fn a_drift_while_walking_is_a_bear_not_a_stop() {
+        let route = Route::through(vec![Point2::new(0.0, 0.0), Point2::new(20.0, 0.0)]);
+        let mut g = Guide::new(route, calm());
+        g.set_walking(true);
+        // Set off along the line: straight on.
+        assert!(matches!(
+            g.update_at(&pose2(0.0, 0.0, 0.0), 0.0),
+            Instruction::Straight { .. }
+        ));
+        // A small drift that stays inside the corridor: nothing said.
+        assert!(matches!(
+            g.update_at(&pose2(4.0, 0.1, 0.05), 4.0),
+            Instruction::Straight { .. }
+        ));
+        // Heading 20° left, 0.4 m left of the line: in three steps off the corridor.
+        let mut said = Vec::new();
+        for i in 0..10 {
+            let t = 5.0 + 0.1 * f64::from(i);
+            said.push(g.update_at(&pose2(5.0 + 0.1 * f64::from(i), 0.4, 0.35), t));
+        }
+        assert!(
+            said.iter()
+                .all(|i| !matches!(i, Instruction::Rotate { .. })),
+            "{said:?}"
+        );
+        let bears: Vec<f64> = said
+            .iter()
+            .filter_map(|i| match i {
+                Instruction::Bear { angle_rad } => Some(*angle_rad),
+                _ => None,
+            })
+            .collect();
+        // One bear (spaced), to the right, less than a real turn.
+        assert_eq!(bears.len(), 1, "{said:?}");
+        assert!(bears[0] < 0.0 && bears[0].abs() < 40f64.to_radians());
+        // Standing, the same heading error is a turn in place.
+        let mut g = Guide::new(
+            Route::through(vec![Point2::new(0.0, 0.0), Point2::new(20.0, 0.0)]),
+            calm(),
+        );
+        assert!(matches!(
+            g.update_at(&pose2(5.0, 0.4, 0.6), 0.0),
+            Instruction::Rotate { .. }
+        ));
+    }
+
+    #[test]
+    fn a_corner_is_announced_ahead_and_turned_walking_once() {
+        let route = Route::through(vec![
+            Point2::new(0.0, 0.0),
+            Point2::new(10.0, 0.0),
+            Point2::new(10.0, 8.0),
+        ]);
+        let mut g = Guide::new(route, calm());
+        g.set_walking(true);
+        g.update_at(&pose2(0.0, 0.0, 0.0), 0.0);
+        let ahead = g.upcoming_turn(Point2::new(7.0, 0.0)).unwrap();
+        assert_eq!(ahead.waypoint, 1);
+        assert!((ahead.distance_m - 3.0).abs() < 1e-9);
+        assert!((ahead.angle_rad - FRAC_PI_2).abs() < 1e-9);
+        assert!((g.straight_on_m(Point2::new(7.0, 0.0)) - 3.0).abs() < 1e-9);
+        // Walk up to the corner: straight, then one turn left of about 90°.
+        let mut out = Vec::new();
+        let mut t = 0.0;
+        for i in 0..=20 {
+            t = f64::from(i) * 0.5;
+            out.push(g.update_at(&pose2(f64::from(i) * 0.5, 0.0, 0.0), t));
+        }
+        let turns: Vec<f64> = out
+            .iter()
+            .filter_map(|i| match i {
+                Instruction::Turn { angle_rad } => Some(*angle_rad),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(turns.len(), 1, "{out:?}");
+        assert!(
+            (turns[0] - FRAC_PI_2).abs() < 10f64.to_radians(),
+            "{turns:?}"
+        );
+        assert!(!out.iter().any(|i| matches!(i, Instruction::Rotate { .. })));
+        // While the wearer turns on the spot, no new correction; then straight on north.
+        for k in 1..=10 {
+            let h = (f64::from(k) * 0.2).min(1.0) * FRAC_PI_2;
+            let i = g.update_at(&pose2(10.0, 0.0, h), t + 0.2 * f64::from(k));
+            assert!(matches!(i, Instruction::Straight { .. }), "{k}: {i:?}");
+        }
+        assert!(matches!(
+            g.update_at(&pose2(10.0, 1.0, FRAC_PI_2), t + 4.0),
+            Instruction::Straight { .. }
+        ));
+        assert!(g.upcoming_turn(Point2::new(10.0, 1.0)).is_none());
     }
 }

@@ -72,7 +72,7 @@ use serde::{Deserialize, Serialize};
 use crate::edt::ClearanceMap;
 use crate::graph::PathGraph;
 use crate::grid::{Cell, OccupancyGrid};
-use crate::route::{Endpoint, PlanError, Route};
+use crate::route::{Endpoint, PlanError, Route, SideClearance};
 
 /// An alternative graph path longer than this times the best straightened route so far
 /// is skipped without straightening.
@@ -86,6 +86,11 @@ const PIECE_M: f64 = 0.25;
 const MAX_SNAPS: usize = 4;
 /// Snap points other than the nearest are at most this much farther, metres.
 const SNAP_SLACK_M: f64 = 2.0;
+
+/// A route's side clearance is sampled this often along it, metres.
+const SIDE_STEP_M: f64 = 0.5;
+/// A route's side clearance looks this far across, metres.
+const SIDE_LOOKOUT_M: f64 = 3.0;
 
 /// Tuning of the [`Planner`]. Distances in metres, angles in radians.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -582,7 +587,7 @@ impl Planner {
         let goal = self.free_point(goal, Endpoint::Goal)?;
         let (cs, cg) = (self.clearance_at(start), self.clearance_at(goal));
         if self.segment_clear(start, goal, cs, cg, f64::INFINITY, None) {
-            return Ok(Route::through(vec![start, goal]));
+            return Ok(self.with_clearance(Route::through(vec![start, goal])));
         }
         if self.edges.is_empty() {
             return Err(PlanError::EmptyGraph);
@@ -640,7 +645,48 @@ impl Planner {
                 .windows(2)
                 .all(|w| self.grid.line_is_free(w[0], w[1]))
         );
-        Ok(Route::through(waypoints))
+        Ok(self.with_clearance(Route::through(waypoints)))
+    }
+
+    /// The route with the free space to each side sampled every [`SIDE_STEP_M`] along its
+    /// segments (a ray across the segment, to the first cell that is not free, up to
+    /// [`SIDE_LOOKOUT_M`]).
+    fn with_clearance(&self, mut route: Route) -> Route {
+        let ray = |from: Point2<f64>, dir: nalgebra::Vector2<f64>| {
+            let step = 0.5 * self.grid.resolution;
+            let mut d = 0.0;
+            while d < SIDE_LOOKOUT_M {
+                let q = from + dir * (d + step);
+                if !self.grid.cell_at(q).is_some_and(|c| self.grid.is_free(c)) {
+                    break;
+                }
+                d += step;
+            }
+            d
+        };
+        let mut sides = Vec::new();
+        for (i, w) in route.waypoints.windows(2).enumerate() {
+            let d = w[1] - w[0];
+            let len = d.norm();
+            if len <= 1e-9 {
+                continue;
+            }
+            let u = d / len;
+            let left = nalgebra::Vector2::new(-u.y, u.x);
+            let n = (len / SIDE_STEP_M).ceil().max(1.0) as usize;
+            for k in 0..=n {
+                let along_m = len * k as f64 / n as f64;
+                let p = w[0] + u * along_m;
+                sides.push(SideClearance {
+                    segment: i,
+                    along_m,
+                    left_m: ray(p, left),
+                    right_m: ray(p, -left),
+                });
+            }
+        }
+        route.sides = sides;
+        route
     }
 
     /// The walking distance from `start` to `goal`, metres: the length of the route

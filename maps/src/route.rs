@@ -11,6 +11,25 @@ pub struct Route {
     pub waypoints: Vec<Point2<f64>>,
     /// Length of the route, metres.
     pub length_m: f64,
+    /// How far the walls are to each side of the route, sampled along it (in route
+    /// order); empty when unknown (a route not from the planner). Guidance keeps a walking
+    /// wearer within it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub sides: Vec<SideClearance>,
+}
+
+/// The free space beside a point of a route: the distance to the first wall to the left
+/// and to the right of the direction of travel, perpendicular to the segment.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SideClearance {
+    /// The segment (from waypoint `segment` to `segment + 1`).
+    pub segment: usize,
+    /// Distance along the segment from its first waypoint, metres.
+    pub along_m: f64,
+    /// Free space to the left, metres (capped at the planner's look-out).
+    pub left_m: f64,
+    /// Free space to the right, metres.
+    pub right_m: f64,
 }
 
 impl Route {
@@ -20,7 +39,20 @@ impl Route {
         Self {
             waypoints,
             length_m,
+            sides: Vec::new(),
         }
+    }
+
+    /// The least free space to the left and to the right on segment `segment` between
+    /// `from_m` and `to_m` along it, if known.
+    pub fn sides_between(&self, segment: usize, from_m: f64, to_m: f64) -> Option<(f64, f64)> {
+        self.sides
+            .iter()
+            .filter(|s| s.segment == segment && s.along_m >= from_m && s.along_m <= to_m)
+            .fold(None, |acc, s| {
+                let (l, r) = acc.unwrap_or((f64::INFINITY, f64::INFINITY));
+                Some((l.min(s.left_m), r.min(s.right_m)))
+            })
     }
 
     /// The last waypoint, if any.

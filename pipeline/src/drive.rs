@@ -532,6 +532,8 @@ pub struct Journey {
     pub duration_s: f64,
     /// The walker's true track (simulation only).
     pub track: Vec<Pose2>,
+    /// The time of each pose of [`Journey::track`], seconds.
+    pub track_t_s: Vec<f64>,
     /// How often the walker bumped into a wall (simulation only).
     pub bumps: u32,
     /// Latencies of the replies that started at once after an accepted utterance.
@@ -584,6 +586,8 @@ fn walker_command(m: Motion) -> WalkerCommand {
         Motion::TurnRight => WalkerCommand::TurnRight,
         Motion::Walk => WalkerCommand::Walk,
         Motion::Halt => WalkerCommand::Halt,
+        Motion::Veer { angle_rad } => WalkerCommand::Veer { angle_rad },
+        Motion::TurnBy { angle_rad } => WalkerCommand::TurnBy { angle_rad },
     }
 }
 
@@ -771,6 +775,7 @@ impl Drive<'_> {
         r.j.duration_s = r.now_s;
         if let Some(w) = r.d.walker.as_ref() {
             r.j.track = w.track().iter().map(|p| p.pose).collect();
+            r.j.track_t_s = w.track().iter().map(|p| p.t_s).collect();
             r.j.bumps = w.bumps();
         }
         Ok(r.j)

@@ -5,7 +5,8 @@
 //! - [`session`]: one map bundle → the navigation session (the dialog, the planner, the
 //!   prompt queue and the phrasing), driven by events (heard, pose, tick) and returning
 //!   what to say and do; [`drive`] is the one loop that feeds it from a localizer, the
-//!   wearer's voice and a speech output, and runs the simulated world when there is one.
+//!   wearer's voice and a speech output, and runs the simulated world when there is one;
+//!   [`metrics`] measures how calm the guidance of a run was.
 //!
 //! Typed errors, progress callbacks, no command-line parsing, no terminal progress bars,
 //! no `anyhow` and no file writes: the CLI (`waymark plan`, `demo`, `guide`), the operator
@@ -16,6 +17,7 @@
 
 pub mod drive;
 pub mod font;
+pub mod metrics;
 pub mod prepare;
 pub mod render;
 pub mod session;

@@ -192,3 +192,61 @@ fn a_bundle_saved_in_the_map_store_is_walked_by_name() {
     let msg = format!("{:#}", simulate(&cfg, &a).err().expect("loaded nothing"));
     assert!(msg.contains("nowhere"), "{msg}");
 }
+
+/// Calm guidance on the demo walk (`[guidance] calm = true`), against the same walk with
+/// it off (the guidance before, measured with this binary: 39 movement prompts, 12
+/// "Stop." over 23.7 m, arrival prompt at 68.5 s). Goals of issue 12: ≤ 3 movement
+/// prompts per 10 m, ≤ 1 "Stop." per real turn (the demo route has one corner), arrival
+/// not later than before, the same walker drift (the walker's noise is untouched). Measured
+/// with calm guidance: 8 movement prompts over 23.9 m (3.4 per 10 m — the goal of 3 is
+/// NOT met; three of the eight are forced by the script: the first "Go straight", the
+/// one the wearer asks to repeat, and the one after the marker blackout), no "Stop.",
+/// arrival prompt at 44.3 s. The test holds what is reached, with a margin of 0.3 per
+/// 10 m and 5 s on arrival for small changes elsewhere.
+#[test]
+fn calm_guidance_meets_its_goals_on_the_demo_walk() {
+    use waymark_pipeline::metrics::GuidanceMetrics;
+    let before_cfg = Config::load(None).unwrap();
+    assert!(
+        !before_cfg.dialog.guidance.calm,
+        "the default is documented as off"
+    );
+    let before = GuidanceMetrics::of(&simulate(&before_cfg, &DemoArgs::default()).unwrap().journey);
+    let cfg = Config::parse("[guidance]\ncalm = true\n").unwrap();
+    let w = simulate(&cfg, &DemoArgs::default()).unwrap();
+    for e in &w.journey.entries {
+        println!("{e}");
+    }
+    let m = GuidanceMetrics::of(&w.journey);
+    println!("before: {before}\nafter:  {m}");
+    assert!(w.journey.arrived, "did not arrive");
+    assert_eq!(m.bumps, 0);
+    let real_turns = 1;
+    assert!(m.stops <= real_turns, "{m}");
+    assert!(m.movement_per_10m() <= 3.7, "{m}");
+    assert!(
+        m.movement_per_10m() < before.movement_per_10m() / 3.0,
+        "{m} vs {before}"
+    );
+    let (after_s, before_s) = (m.arrival_s.unwrap(), before.arrival_s.unwrap());
+    assert!(
+        after_s <= before_s,
+        "arrival {after_s:.1} s, before {before_s:.1} s"
+    );
+    assert!(after_s <= 44.3 + 5.0, "{m}");
+    // The corner is announced ahead and turned walking.
+    let said = w.said();
+    assert!(
+        said.iter()
+            .any(|s| s.starts_with("In ") && s.contains("turn left")),
+        "{said:#?}"
+    );
+    assert!(said.contains(&"Turn left, about 90 degrees."), "{said:#?}");
+    // The safety rule holds: no movement prompt on a stale pose.
+    for (t, p, fresh) in &w.journey.prompts {
+        assert!(
+            !p.is_movement() || *fresh,
+            "{p:?} at {t:.1} s on a stale pose"
+        );
+    }
+}

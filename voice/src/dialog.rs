@@ -24,8 +24,8 @@ use waymark_maps::route::{PlanError, Route};
 
 use crate::intent::{self, Intent};
 use crate::matching::{MatchResult, Matcher};
-use crate::phrasing::{Phraser, Units, Verbosity};
-use crate::prompt::{Place, Prompt, Relative, Side, Target};
+use crate::phrasing::{Phraser, TurnWords, Units, Verbosity};
+use crate::prompt::{BEAR_RAD, BEAR_SLIGHT_RAD, Place, Prompt, Relative, Side, Target};
 
 /// A pose may be stamped this far after the dialog's now and still count (rounding of
 /// the caller's clock arithmetic), seconds.
@@ -136,6 +136,14 @@ pub struct DialogConfig {
     pub landmark_radius_m: f64,
     /// Arrival says no side when the place is nearer than this (metres).
     pub arrival_side_min_m: f64,
+    /// How a turn taken walking at a corner is said: `degrees` ("Turn left, about 90
+    /// degrees.", to 15°) or `clock` ("Turn to your 9 o'clock.", to 30°).
+    pub turns: TurnWords,
+    /// A real turn of the route is announced ("In 3 metres, turn left.") once it is this
+    /// near (metres); 0 announces none.
+    pub turn_warning_m: f64,
+    /// Novices hear at most one landmark per this many seconds.
+    pub landmark_min_interval_s: f64,
 }
 
 impl Default for DialogConfig {
@@ -152,6 +160,9 @@ impl Default for DialogConfig {
             reassure_every_m: 10.0,
             landmark_radius_m: 1.5,
             arrival_side_min_m: 0.3,
+            turns: TurnWords::Degrees,
+            turn_warning_m: 4.0,
+            landmark_min_interval_s: 5.0,
         }
     }
 }
@@ -298,6 +309,12 @@ struct Guidance {
     off_route_since_s: Option<f64>,
     replanning: bool,
     passed: Vec<String>,
+    /// The waypoint of the last corner announced ahead.
+    warned: Option<usize>,
+    /// When the last landmark was told, seconds.
+    last_landmark_s: Option<f64>,
+    /// Where and when the walking wearer was last seen making progress.
+    progress: Option<(Point2<f64>, f64)>,
 }
 
 impl Guidance {
@@ -313,6 +330,9 @@ impl Guidance {
             off_route_since_s: None,
             replanning: false,
             passed: Vec::new(),
+            warned: None,
+            last_landmark_s: None,
+            progress: None,
         }
     }
 }
@@ -354,6 +374,23 @@ fn side_of(angle_rad: f64) -> Side {
     }
 }
 
+/// A turn of the route is announced ahead only from this far (metres); a nearer one is
+/// told at the corner.
+const MIN_TURN_WARNING_M: f64 = 1.5;
+
+/// A wearer told to walk who moved less than this (metres) in [`STUCK_S`] is standing.
+const STUCK_M: f64 = 0.3;
+/// See [`STUCK_M`], seconds.
+const STUCK_S: f64 = 5.0;
+
+/// "Bear left." for a correction near [`BEAR_RAD`], "a little" near [`BEAR_SLIGHT_RAD`].
+fn bear_prompt(angle_rad: f64) -> Prompt {
+    Prompt::Bear {
+        side: side_of(angle_rad),
+        slight: angle_rad.abs() < 0.5 * (BEAR_RAD + BEAR_SLIGHT_RAD),
+    }
+}
+
 fn turn_prompt(angle_rad: f64) -> Prompt {
     Prompt::Turn {
         side: side_of(angle_rad),
@@ -365,7 +402,7 @@ impl Dialog {
     /// A dialog over the destinations of a map.
     pub fn new(destinations: Vec<Destination>, config: DialogConfig) -> Self {
         let matcher = Matcher::new(&destinations);
-        let phraser = Phraser::new(config.units, config.verbosity);
+        let phraser = Phraser::new(config.units, config.verbosity).with_turns(config.turns);
         Self {
             destinations,
             matcher,
@@ -623,10 +660,44 @@ impl Dialog {
                 g.off_route_since_s = None;
             }
             if plan.is_none() {
+                // A wearer told to walk who has not moved for a while is standing (a
+                // prompt that never played, a wall): tell them afresh.
+                if self.config.guidance.calm
+                    && g.told == Some(Told::Walk)
+                    && !g.guide.turning_walking()
+                {
+                    match g.progress {
+                        Some((at, t)) if (p - at).norm() < STUCK_M => {
+                            if pose.stamp_s - t >= STUCK_S {
+                                g.told = None;
+                                g.progress = None;
+                            }
+                        }
+                        _ => g.progress = Some((p, pose.stamp_s)),
+                    }
+                } else {
+                    g.progress = None;
+                }
+                // The guide corrects a walking wearer walking (bears, corner turns) and
+                // turns a standing one in place.
+                let calm = self.config.guidance.calm;
+                g.guide.set_walking(calm && g.told == Some(Told::Walk));
                 let instruction = g.guide.update_at(&pose.world_from_base, pose.stamp_s);
-                g.current = Some(instruction);
                 let new_leg = g.guide.next_index() != g.leg_index;
                 g.leg_index = g.guide.next_index();
+                // Calm: how far straight on (to the next real turn); else to the next
+                // waypoint.
+                let straight_on_m = match instruction {
+                    Instruction::Straight { distance_m } if !calm => distance_m,
+                    _ => g.guide.straight_on_m(p),
+                };
+                // What "repeat" says: after a bear or a corner turn, walking on.
+                g.current = Some(match instruction {
+                    Instruction::Bear { .. } | Instruction::Turn { .. } => Instruction::Straight {
+                        distance_m: straight_on_m,
+                    },
+                    other => other,
+                });
                 match instruction {
                     Instruction::Arrive => arrived = Some(g.destination_id.clone()),
                     Instruction::Rotate { angle_rad } => {
@@ -636,15 +707,72 @@ impl Dialog {
                             says.push((turn_prompt(angle_rad), Mode::Always));
                         }
                     }
-                    Instruction::Straight { distance_m } => match g.told {
+                    Instruction::Bear { angle_rad } => {
+                        says.push((bear_prompt(angle_rad), Mode::Always));
+                    }
+                    Instruction::Turn { angle_rad } => {
+                        // Taken walking: the wearer turns and walks on, no "Stop.".
+                        g.told = Some(Told::Walk);
+                        g.walked_from = Some(p);
+                        let angle_rad = self.config.turns.said_rad(angle_rad);
+                        says.push((Prompt::TurnBy { angle_rad }, Mode::Always));
+                    }
+                    Instruction::Straight { .. } => match g.told {
                         Some(Told::Walk) => {
+                            let ahead = g
+                                .guide
+                                .upcoming_turn(p)
+                                .filter(|_| calm && !g.guide.turning_walking());
+                            let warn_m = self.config.turn_warning_m;
                             let walked = g.walked_from.map_or(0.0, |from| (p - from).norm());
-                            if novice
-                                && distance_m >= 1.5
-                                && (new_leg || walked >= self.config.reassure_every_m)
-                            {
-                                g.walked_from = Some(p);
-                                says.push((Prompt::KeepGoing { distance_m }, Mode::RateLimited));
+                            match ahead {
+                                Some(turn)
+                                    if turn.distance_m <= warn_m
+                                        && g.warned != Some(turn.waypoint) =>
+                                {
+                                    // Once per corner; one that is already close is
+                                    // told at the corner only.
+                                    g.warned = Some(turn.waypoint);
+                                    if turn.distance_m >= MIN_TURN_WARNING_M {
+                                        says.push((
+                                            Prompt::TurnAhead {
+                                                distance_m: turn.distance_m,
+                                                angle_rad: turn.angle_rad,
+                                            },
+                                            Mode::Always,
+                                        ));
+                                    }
+                                }
+                                // Distance updates at a minimum spacing, not near a
+                                // corner (the warning says it).
+                                _ if calm
+                                    && novice
+                                    && walked >= self.config.reassure_every_m
+                                    && straight_on_m >= warn_m.max(1.5) + 2.0 =>
+                                {
+                                    g.walked_from = Some(p);
+                                    says.push((
+                                        Prompt::KeepGoing {
+                                            distance_m: straight_on_m,
+                                        },
+                                        Mode::RateLimited,
+                                    ));
+                                }
+                                // Before calm guidance: on every new leg too.
+                                _ if !calm
+                                    && novice
+                                    && straight_on_m >= 1.5
+                                    && (new_leg || walked >= self.config.reassure_every_m) =>
+                                {
+                                    g.walked_from = Some(p);
+                                    says.push((
+                                        Prompt::KeepGoing {
+                                            distance_m: straight_on_m,
+                                        },
+                                        Mode::RateLimited,
+                                    ));
+                                }
+                                _ => {}
                             }
                         }
                         told => {
@@ -653,7 +781,12 @@ impl Dialog {
                             }
                             g.told = Some(Told::Walk);
                             g.walked_from = Some(p);
-                            says.push((Prompt::GoStraight { distance_m }, Mode::Always));
+                            says.push((
+                                Prompt::GoStraight {
+                                    distance_m: straight_on_m,
+                                },
+                                Mode::Always,
+                            ));
                         }
                     },
                 }
@@ -702,7 +835,11 @@ impl Dialog {
         let Some(g) = self.guidance.as_ref() else {
             return Vec::new();
         };
-        if g.told != Some(Told::Walk) {
+        if g.told != Some(Told::Walk)
+            || (self.config.guidance.calm
+                && g.last_landmark_s
+                    .is_some_and(|t| self.now_s - t < self.config.landmark_min_interval_s))
+        {
             return Vec::new();
         }
         let goal = g.destination_id.clone();
@@ -727,8 +864,16 @@ impl Dialog {
         found.sort_by(|a, b| a.0.cmp(&b.0));
         let mut says = Vec::new();
         if let Some(g) = self.guidance.as_mut() {
-            for (id, place, side) in found {
+            // Calm: one at a time (the first by id); the others when their turn comes,
+            // if still near.
+            let take = if self.config.guidance.calm {
+                1
+            } else {
+                found.len()
+            };
+            for (id, place, side) in found.into_iter().take(take) {
                 g.passed.push(id);
+                g.last_landmark_s = Some(self.now_s);
                 says.push((Prompt::Passing { place, side }, Mode::RateLimited));
             }
         }
@@ -1078,7 +1223,9 @@ impl Dialog {
         let prompt = match current {
             Some(Instruction::Rotate { angle_rad }) => Some(turn_prompt(angle_rad)),
             Some(Instruction::Straight { distance_m }) => Some(Prompt::GoStraight { distance_m }),
-            Some(Instruction::Arrive) | None => self.last_prompt.clone(),
+            // Guidance stores bears and corner turns as walking on (`guide_step`).
+            Some(Instruction::Arrive | Instruction::Bear { .. } | Instruction::Turn { .. })
+            | None => self.last_prompt.clone(),
         };
         self.say(prompt.unwrap_or(Prompt::WhereTo), Mode::Always, out);
     }

@@ -44,6 +44,37 @@ pub enum Verbosity {
     Expert,
 }
 
+/// How a turn taken walking is said (`[dialog] turns`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TurnWords {
+    /// "Turn left, about 90 degrees." (to the nearest 15°).
+    #[default]
+    Degrees,
+    /// "Turn to your 9 o'clock." (to the nearest hour, 30°; 12 o'clock is straight ahead).
+    Clock,
+}
+
+impl TurnWords {
+    /// The step a turn's angle is said in, radians (15° or 30°).
+    pub fn step_rad(self) -> f64 {
+        match self {
+            TurnWords::Degrees => 15f64.to_radians(),
+            TurnWords::Clock => 30f64.to_radians(),
+        }
+    }
+
+    /// A turn's angle as it will be said: rounded to the step, at least one step, at
+    /// most 180° (radians, left positive).
+    pub fn said_rad(self, angle_rad: f64) -> f64 {
+        let step = self.step_rad();
+        let n = (angle_rad.abs() / step)
+            .round()
+            .clamp(1.0, (180.0f64 / step.to_degrees()).round());
+        n * step * if angle_rad < 0.0 { -1.0 } else { 1.0 }
+    }
+}
+
 /// Words prompts. The only place in waymark that knows English.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Phraser {
@@ -51,6 +82,8 @@ pub struct Phraser {
     pub units: Units,
     /// How much is said.
     pub verbosity: Verbosity,
+    /// How turns taken walking are said.
+    pub turns: TurnWords,
 }
 
 /// Rounds a distance (already in the spoken unit) the way it is said: below 10 to
@@ -248,7 +281,38 @@ fn verb(category: Category) -> &'static str {
 impl Phraser {
     /// A phraser with the given unit and verbosity.
     pub fn new(units: Units, verbosity: Verbosity) -> Self {
-        Self { units, verbosity }
+        Self {
+            units,
+            verbosity,
+            turns: TurnWords::default(),
+        }
+    }
+
+    /// The same phraser, saying turns taken walking in degrees or clock directions.
+    pub fn with_turns(self, turns: TurnWords) -> Self {
+        Self { turns, ..self }
+    }
+
+    /// "Turn left, about 90 degrees." or "Turn to your 9 o'clock."
+    fn turn_by(&self, angle_rad: f64) -> String {
+        let said = self.turns.said_rad(angle_rad);
+        let side = if said >= 0.0 { Side::Left } else { Side::Right };
+        let deg = said.abs().to_degrees().round() as u32;
+        match self.turns {
+            TurnWords::Degrees if deg >= 180 => {
+                format!("Turn around, to your {}.", side_words(side))
+            }
+            TurnWords::Degrees => {
+                format!("Turn {}, about {deg} degrees.", side_words(side))
+            }
+            TurnWords::Clock => {
+                // 12 straight ahead, 3 on the right, 9 on the left.
+                let hours = (said.to_degrees() / 30.0).round() as i64;
+                let hour = (12 - hours).rem_euclid(12);
+                let hour = if hour == 0 { 12 } else { hour };
+                format!("Turn to your {hour} o'clock.")
+            }
+        }
     }
 
     /// A distance in the wearer's unit, rounded: "6 metres", "1 metre", "20 feet",
@@ -419,6 +483,29 @@ impl Phraser {
             Prompt::Help { guiding: false } => {
                 "You can say: take me to, and a place; nearest restroom; where am I; or repeat."
                     .to_string()
+            }
+            Prompt::Bear { side, slight } => {
+                let little = if *slight { " a little" } else { "" };
+                format!("Bear {}{little}.", side_words(*side))
+            }
+            Prompt::TurnBy { angle_rad } => self.turn_by(*angle_rad),
+            Prompt::TurnAhead {
+                distance_m,
+                angle_rad,
+            } => {
+                let side = side_words(if *angle_rad >= 0.0 {
+                    Side::Left
+                } else {
+                    Side::Right
+                });
+                let how = if angle_rad.abs() >= 150f64.to_radians() {
+                    "turn around".to_string()
+                } else if angle_rad.abs() < 60f64.to_radians() {
+                    format!("turn slightly {side}")
+                } else {
+                    format!("turn {side}")
+                };
+                format!("In {}, {how}.", self.distance(*distance_m))
             }
         }
     }
@@ -625,5 +712,57 @@ mod tests {
         )
         .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(c.units, Units::Steps { step_length_m: 0.7 });
+    }
+
+    #[test]
+    fn calm_guidance_words() {
+        let m = metres();
+        assert_eq!(
+            m.say(&Prompt::Bear {
+                side: Side::Left,
+                slight: false
+            }),
+            "Bear left."
+        );
+        assert_eq!(
+            m.say(&Prompt::Bear {
+                side: Side::Right,
+                slight: true
+            }),
+            "Bear right a little."
+        );
+        let left90 = 88f64.to_radians();
+        assert_eq!(
+            m.say(&Prompt::TurnBy { angle_rad: left90 }),
+            "Turn left, about 90 degrees."
+        );
+        assert_eq!(
+            m.say(&Prompt::TurnBy {
+                angle_rad: -50f64.to_radians()
+            }),
+            "Turn right, about 45 degrees."
+        );
+        assert_eq!(
+            m.say(&Prompt::TurnAhead {
+                distance_m: 3.2,
+                angle_rad: left90
+            }),
+            "In 3 metres, turn left."
+        );
+        let clock = m.with_turns(TurnWords::Clock);
+        assert_eq!(
+            clock.say(&Prompt::TurnBy { angle_rad: left90 }),
+            "Turn to your 9 o'clock."
+        );
+        assert_eq!(
+            clock.say(&Prompt::TurnBy {
+                angle_rad: -50f64.to_radians()
+            }),
+            "Turn to your 2 o'clock."
+        );
+        // What is said is what the dialog puts in the prompt: rounded to the step.
+        assert!((TurnWords::Degrees.said_rad(left90) - 90f64.to_radians()).abs() < 1e-12);
+        assert!((TurnWords::Clock.said_rad(-0.1) + 30f64.to_radians()).abs() < 1e-12);
+        assert!((TurnWords::Degrees.said_rad(3.1) - 180f64.to_radians()).abs() < 1e-12);
     }
 }

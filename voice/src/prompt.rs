@@ -140,8 +140,14 @@ pub enum Priority {
     Safety,
 }
 
+/// How far a wearer veers on "Bear left." (radians, 20°): what the simulated walker does,
+/// and what the dialog assumes when it picks the words.
+pub const BEAR_RAD: f64 = 0.349;
+/// How far a wearer veers on "Bear left a little." (radians, 10°).
+pub const BEAR_SLIGHT_RAD: f64 = 0.175;
+
 /// What a walker who obeys a prompt does.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Motion {
     /// Rotate in place, counter-clockwise.
     TurnLeft,
@@ -151,6 +157,17 @@ pub enum Motion {
     Walk,
     /// Stand still.
     Halt,
+    /// Keep walking (or standing) and veer by this angle (radians, left positive).
+    Veer {
+        /// Signed angle, radians.
+        angle_rad: f64,
+    },
+    /// Turn on the spot by about this angle (radians, left positive), then go on as
+    /// before: walk on if walking.
+    TurnBy {
+        /// Signed angle, radians.
+        angle_rad: f64,
+    },
 }
 
 /// Everything the dialog can say, as data. [`crate::phrasing::Phraser::say`] words it.
@@ -279,15 +296,41 @@ pub enum Prompt {
         /// True during guidance.
         guiding: bool,
     },
+    /// "Bear left." / "Bear right a little." — a correction taken walking: the wearer
+    /// veers by about [`BEAR_RAD`] ([`BEAR_SLIGHT_RAD`] "a little") and keeps walking.
+    Bear {
+        /// Which way to veer.
+        side: Side,
+        /// "A little".
+        slight: bool,
+    },
+    /// "Turn left, about 90 degrees." / "Turn to your 9 o'clock." — a turn taken walking
+    /// (a corner of the route): the wearer turns by about the angle and walks on.
+    TurnBy {
+        /// The angle as said (a multiple of the phrasing's step), radians, left positive.
+        angle_rad: f64,
+    },
+    /// "In 3 metres, turn left." — the next corner, announced ahead of it.
+    TurnAhead {
+        /// Walking distance to the corner, metres.
+        distance_m: f64,
+        /// The change of direction there, radians, left positive.
+        angle_rad: f64,
+    },
 }
 
 impl Prompt {
     /// How urgent the prompt is. Every prompt that tells the wearer to stand still
     /// ([`Motion::Halt`]: "Stop.", the marker search, off route, arrival, cancel, no
     /// route) is Safety: it must not wait behind a sentence that is playing while the
-    /// wearer walks on.
+    /// wearer walks on. So are the corrections taken walking — a bear (said only when
+    /// the wearer would otherwise leave the corridor within a few steps) and a turn at a
+    /// corner (late, it walks the wearer past the corner): they cut an answer that plays.
     pub fn priority(&self) -> Priority {
-        if self.motion() == Some(Motion::Halt) {
+        if matches!(
+            self.motion(),
+            Some(Motion::Halt | Motion::Veer { .. } | Motion::TurnBy { .. })
+        ) {
             return Priority::Safety;
         }
         match self {
@@ -295,7 +338,8 @@ impl Prompt {
             | Prompt::GoStraight { .. }
             | Prompt::KeepGoing { .. }
             | Prompt::MarkerFound
-            | Prompt::RouteSummary { .. } => Priority::Guidance,
+            | Prompt::RouteSummary { .. }
+            | Prompt::TurnAhead { .. } => Priority::Guidance,
             // Answers to what the wearer asked: they come before landmarks and other
             // information, which wait for a quiet moment while guidance flows.
             Prompt::WhereAmI { .. }
@@ -317,6 +361,15 @@ impl Prompt {
                 side: Side::Right, ..
             } => Some(Motion::TurnRight),
             Prompt::GoStraight { .. } | Prompt::KeepGoing { .. } => Some(Motion::Walk),
+            Prompt::Bear { side, slight } => {
+                let a = if *slight { BEAR_SLIGHT_RAD } else { BEAR_RAD };
+                Some(Motion::Veer {
+                    angle_rad: if *side == Side::Left { a } else { -a },
+                })
+            }
+            Prompt::TurnBy { angle_rad } => Some(Motion::TurnBy {
+                angle_rad: *angle_rad,
+            }),
             Prompt::Stop
             | Prompt::LookingForMarker
             | Prompt::OffRoute
@@ -351,7 +404,13 @@ impl Prompt {
     pub fn is_movement(&self) -> bool {
         matches!(
             self.motion(),
-            Some(Motion::TurnLeft | Motion::TurnRight | Motion::Walk)
+            Some(
+                Motion::TurnLeft
+                    | Motion::TurnRight
+                    | Motion::Walk
+                    | Motion::Veer { .. }
+                    | Motion::TurnBy { .. }
+            )
         )
     }
 
@@ -367,7 +426,7 @@ impl Prompt {
     /// "Marker found.". One that waited in the queue while the pose went stale is not
     /// said.
     pub fn needs_fresh_pose(&self) -> bool {
-        self.is_movement() || matches!(self, Prompt::MarkerFound)
+        self.is_movement() || matches!(self, Prompt::MarkerFound | Prompt::TurnAhead { .. })
     }
 }
 
@@ -428,5 +487,27 @@ mod tests {
         assert_eq!(Prompt::WhereTo.motion(), None);
         assert!(Prompt::KeepGoing { distance_m: 4.0 }.is_movement());
         assert!(!Prompt::Stop.is_movement());
+        // Calm guidance: a bear is taken walking, a corner turn by an angle; a warning
+        // moves nobody but is only true for a fresh pose.
+        let bear = Prompt::Bear {
+            side: Side::Right,
+            slight: true,
+        };
+        assert_eq!(
+            bear.motion(),
+            Some(Motion::Veer {
+                angle_rad: -BEAR_SLIGHT_RAD
+            })
+        );
+        assert!(bear.is_movement() && bear.priority() == Priority::Safety);
+        let turn = Prompt::TurnBy { angle_rad: 1.5 };
+        assert_eq!(turn.motion(), Some(Motion::TurnBy { angle_rad: 1.5 }));
+        assert!(turn.is_movement());
+        let ahead = Prompt::TurnAhead {
+            distance_m: 3.0,
+            angle_rad: 1.5,
+        };
+        assert!(!ahead.is_movement() && ahead.needs_fresh_pose());
+        assert_eq!(ahead.motion(), None);
     }
 }

@@ -287,7 +287,14 @@ fn simulated_walker_follows_prompts_to_the_exit() {
         }
         while heard.front().is_some_and(|(due, _)| *due <= step) {
             if let Some((_, m)) = heard.pop_front() {
-                motion = m;
+                match m {
+                    // Taken at once, going on as before.
+                    Motion::Veer { angle_rad } | Motion::TurnBy { angle_rad } => {
+                        let p = position(&pose);
+                        pose = pose2(p.x, p.y, heading(&pose) + angle_rad);
+                    }
+                    m => motion = m,
+                }
             }
         }
         let th = heading(&pose);
@@ -296,7 +303,7 @@ fn simulated_walker_follows_prompts_to_the_exit() {
             Motion::TurnLeft => pose2(p.x, p.y, th + 0.15),
             Motion::TurnRight => pose2(p.x, p.y, th - 0.15),
             Motion::Walk => pose2(p.x + 0.3 * th.cos(), p.y + 0.3 * th.sin(), th),
-            Motion::Halt => pose,
+            Motion::Halt | Motion::Veer { .. } | Motion::TurnBy { .. } => pose,
         };
         t += 0.2;
         actions = sc.dialog.handle(Event::Pose {
@@ -1067,4 +1074,62 @@ mod safety {
             }
         }
     }
+}
+
+/// Calm guidance (`[guidance] calm = true`): a drift while walking is corrected walking
+/// ("Bear right."), with no "Stop." and no turn in place; the corner is announced ahead
+/// and said once, as a turn taken walking.
+#[test]
+fn calm_guidance_bears_walking_and_announces_the_corner() {
+    let mut cfg = expert();
+    cfg.guidance.calm = true;
+    let mut sc = Script::new(cfg);
+    sc.ev(Event::Start);
+    sc.pose(3.0, 0.0, 0.0, 0.0);
+    sc.hear("take me to room one oh four");
+    sc.hear("yes");
+    let first = sc.route("room-104", &[(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
+    assert!(
+        first.contains(&"Go straight, about 10 metres.".to_string()),
+        "{first:#?}"
+    );
+    // Walk east at 1 m/s, drifting 20° left from the second metre; obey every bear.
+    let (mut x, mut y, mut h, mut t) = (3.0, 0.0, 0.0f64, 0.0);
+    let mut said: Vec<String> = Vec::new();
+    while x < 13.4 && t < 30.0 {
+        t += 0.2;
+        x += 0.2 * h.cos();
+        y += 0.2 * h.sin();
+        if (x - 4.0).abs() < 0.1 {
+            h = 0.35;
+        }
+        for w in sc.pose(x, y, h, t) {
+            if w.starts_with("Bear right") {
+                h -= if w.contains("a little") { 0.175 } else { 0.349 };
+            } else if w.starts_with("Bear left") {
+                h += if w.contains("a little") { 0.175 } else { 0.349 };
+            }
+            said.push(w);
+        }
+    }
+    assert!(
+        said.iter().any(|w| w.starts_with("Bear right")),
+        "{said:#?}"
+    );
+    assert!(
+        said.iter()
+            .all(|w| w != "Stop." && !w.starts_with("Turn slowly")),
+        "{said:#?}"
+    );
+    assert!(y.abs() < 1.0, "drifted {y:.2} m off the route: {said:#?}");
+    assert!(
+        said.iter()
+            .any(|w| w.starts_with("In ") && w.ends_with("turn left.")),
+        "{said:#?}"
+    );
+    let turns: Vec<&String> = said
+        .iter()
+        .filter(|w| w.starts_with("Turn left, about"))
+        .collect();
+    assert_eq!(turns.len(), 1, "{said:#?}");
 }

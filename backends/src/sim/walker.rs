@@ -1,10 +1,15 @@
 //! A simulated person who follows spoken prompts.
 //!
-//! The walker obeys four commands — turn left, turn right, walk, halt — each after a
-//! reaction delay, like a person hearing "turn slowly left" and starting to turn. Turning
-//! happens in place at a steady rate until the next command; walking goes straight ahead
-//! at a steady speed, with the heading drifting in a random walk and the speed varying a
-//! little. The walker never walks through walls: a step that would enter a cell that is
+//! The walker obeys its commands — turn left, turn right, walk, halt, veer, turn by an
+//! angle — each after a reaction delay, like a person hearing "turn slowly left" and
+//! starting to turn. Turning happens in place at a steady rate until the next command;
+//! walking goes straight ahead at a steady speed, with the heading drifting in a random
+//! walk and the speed varying a little. A veer ("Bear left.") changes the heading at the
+//! turning rate while the walker goes on walking (or standing); a turn by an angle ("Turn
+//! left, about 90 degrees.") is taken on the spot, by [`WalkerConfig::turn_by_scale`] of
+//! the angle (people under-turn), after which the walker goes on as before: walking if
+//! it walked. Veers and turns by an angle draw no noise of their own: the drift model of
+//! the walking is the same whatever it is told. The walker never walks through walls: a step that would enter a cell that is
 //! not free is not taken; the walker stops there, halts and counts a bump. The walker is
 //! a point on the floor (no shoulder width), so it may brush along a wall.
 //!
@@ -24,7 +29,7 @@ use waymark_maps::pose::{Pose2, heading, pose2, position};
 use super::world::{Body, SharedBody, SimWorld};
 
 /// What the walker is asked to do.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum WalkerCommand {
     /// Turn in place counter-clockwise until told otherwise.
@@ -35,6 +40,18 @@ pub enum WalkerCommand {
     Walk,
     /// Stand still.
     Halt,
+    /// Change the heading by this angle (radians, left positive) at the turning rate,
+    /// walking on if walking.
+    Veer {
+        /// Signed angle, radians.
+        angle_rad: f64,
+    },
+    /// Turn on the spot by about this angle (radians, left positive), then go on walking
+    /// if walking, else stand.
+    TurnBy {
+        /// Signed angle, radians.
+        angle_rad: f64,
+    },
 }
 
 /// How the simulated person moves.
@@ -58,6 +75,9 @@ pub struct WalkerConfig {
     pub step_noise: f64,
     /// Seed of the walker's noise.
     pub seed: u64,
+    /// The share of the angle a person asked to "turn left, about 90 degrees" turns
+    /// (default 0.9: 81°; people under-turn).
+    pub turn_by_scale: f64,
 }
 
 impl Default for WalkerConfig {
@@ -69,6 +89,7 @@ impl Default for WalkerConfig {
             heading_noise_rad: 0.05,
             step_noise: 0.05,
             seed: 1,
+            turn_by_scale: 0.9,
         }
     }
 }
@@ -109,6 +130,10 @@ pub struct Walker {
     bumps: u32,
     /// True while sliding along a wall after a glancing contact.
     in_contact: bool,
+    /// Heading change of a veer still to make, radians.
+    veer_rad: f64,
+    /// A turn by an angle in progress: what is left to turn (radians) and what to do after.
+    turn_by: Option<(f64, WalkerCommand)>,
     track: Vec<TrackPoint>,
 }
 
@@ -125,6 +150,8 @@ impl Walker {
             pending: VecDeque::new(),
             bumps: 0,
             in_contact: false,
+            veer_rad: 0.0,
+            turn_by: None,
             track: vec![TrackPoint {
                 t_s: start.stamp_s,
                 pose: start.pose,
@@ -150,7 +177,7 @@ impl Walker {
                 if due > t {
                     break;
                 }
-                self.mode = cmd;
+                self.obey(cmd);
                 self.pending.pop_front();
             }
             if t >= now_s {
@@ -168,19 +195,74 @@ impl Walker {
         self.track.push(TrackPoint { t_s: now_s, pose });
     }
 
+    /// Takes a command that fell due.
+    fn obey(&mut self, cmd: WalkerCommand) {
+        match cmd {
+            WalkerCommand::Veer { angle_rad } => {
+                if matches!(self.mode, WalkerCommand::Walk | WalkerCommand::Halt) {
+                    self.veer_rad = angle_rad;
+                }
+            }
+            WalkerCommand::TurnBy { angle_rad } => {
+                let after = match self.mode {
+                    WalkerCommand::Walk => WalkerCommand::Walk,
+                    WalkerCommand::TurnBy { .. } => {
+                        self.turn_by.map_or(WalkerCommand::Halt, |t| t.1)
+                    }
+                    _ => WalkerCommand::Halt,
+                };
+                self.veer_rad = 0.0;
+                self.turn_by = Some((angle_rad * self.config.turn_by_scale, after));
+                self.mode = cmd;
+            }
+            other => {
+                self.veer_rad = 0.0;
+                self.turn_by = None;
+                self.mode = other;
+            }
+        }
+    }
+
+    /// The heading after `h_s` seconds of a veer in progress.
+    fn veered(&mut self, theta: f64, h_s: f64) -> f64 {
+        let d = self.veer_rad.clamp(
+            -self.config.turn_rate_rad_s * h_s,
+            self.config.turn_rate_rad_s * h_s,
+        );
+        self.veer_rad -= d;
+        theta + d
+    }
+
     /// Integrates one sub-step of `h_s` seconds in the current mode.
     fn advance(&mut self, pose: Pose2, h_s: f64, t_end_s: f64) -> Pose2 {
         let p = position(&pose);
         let theta = heading(&pose);
         match self.mode {
-            WalkerCommand::Halt => pose,
+            WalkerCommand::Halt | WalkerCommand::Veer { .. } => {
+                pose2(p.x, p.y, self.veered(theta, h_s))
+            }
+            WalkerCommand::TurnBy { .. } => {
+                let Some((left, after)) = self.turn_by else {
+                    self.mode = WalkerCommand::Halt;
+                    return pose;
+                };
+                let max = self.config.turn_rate_rad_s * h_s;
+                let d = left.clamp(-max, max);
+                if (left - d).abs() <= 1e-12 {
+                    self.turn_by = None;
+                    self.mode = after;
+                } else {
+                    self.turn_by = Some((left - d, after));
+                }
+                pose2(p.x, p.y, theta + d)
+            }
             WalkerCommand::TurnLeft => pose2(p.x, p.y, theta + self.config.turn_rate_rad_s * h_s),
             WalkerCommand::TurnRight => pose2(p.x, p.y, theta - self.config.turn_rate_rad_s * h_s),
             WalkerCommand::Walk => {
                 let factor = 1.0 + self.config.step_noise * self.normal();
                 let dist = (self.config.walk_speed_m_s * factor).max(0.0) * h_s;
                 let drift = self.config.heading_noise_rad * dist.sqrt() * self.normal();
-                let theta = theta + drift;
+                let theta = self.veered(theta, h_s) + drift;
                 let to = p + nalgebra::Vector2::new(theta.cos(), theta.sin()) * dist;
                 if self.can_move(p, to) {
                     self.in_contact = false;
@@ -390,5 +472,43 @@ mod tests {
             (p.x - 6.4).abs() < 0.6 && (p.y - 1.075).abs() < 0.5,
             "{p:?}"
         );
+    }
+
+    #[test]
+    fn a_veer_is_taken_walking_and_a_turn_by_an_angle_walks_on() {
+        let start = start_pose();
+        let mut w = walker(WalkerConfig::noiseless(), start);
+        w.command(WalkerCommand::Walk, 0.0);
+        run(&mut w, 0.0, 1.0, 0.05);
+        w.command(WalkerCommand::Veer { angle_rad: 0.2 }, 1.0);
+        run(&mut w, 1.0, 3.0, 0.05);
+        // Still walking, heading changed by the veer, never stopped.
+        assert_eq!(w.mode(), WalkerCommand::Walk);
+        assert!((heading(&w.pose()) - 0.2).abs() < 1e-9);
+        let moved: Vec<f64> = w
+            .track()
+            .windows(2)
+            .skip(10)
+            .map(|p| (position(&p[1].pose) - position(&p[0].pose)).norm())
+            .collect();
+        assert!(moved.iter().all(|d| *d > 0.04), "stopped while veering");
+        // A turn by 90° turns 0.9 × 90° on the spot, then walks on.
+        w.command(
+            WalkerCommand::TurnBy {
+                angle_rad: FRAC_PI_2,
+            },
+            3.0,
+        );
+        run(&mut w, 3.0, 3.4, 0.05);
+        let at = position(&w.pose());
+        run(&mut w, 3.4, 5.2, 0.05);
+        assert!(
+            (position(&w.pose()) - at).norm() < 1e-9,
+            "walked while turning"
+        );
+        assert!((heading(&w.pose()) - (0.2 + 0.9 * FRAC_PI_2)).abs() < 1e-9);
+        run(&mut w, 5.2, 6.2, 0.05);
+        assert_eq!(w.mode(), WalkerCommand::Walk);
+        assert!((position(&w.pose()) - at).norm() > 0.5);
     }
 }
