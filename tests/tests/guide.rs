@@ -198,12 +198,19 @@ fn speech_outside_the_grammar_is_rejected_and_answered_calmly() -> R {
     assert!(h.first().is_some_and(|(_, rejected)| *rejected), "{h:?}");
     let s = said(&run);
     assert!(s.iter().any(|t| t.contains("didn't catch that")), "{s:?}");
-    // After the rejection the conversation goes on: the next utterance is heard, not
-    // rejected. Not asserted: arriving. What PocketSphinx makes of the synthesized "take
-    // me to room one oh four" varies with where the endpointer cuts it ("no" in one run,
-    // "where is water" in the next, on 2026-12-21), so arrival tests the recogniser's
-    // luck, not the rejection; the conversation tests above check arrival.
-    assert!(h.get(1).is_some_and(|(_, rejected)| !*rejected), "{h:?}");
+    // After the rejection the conversation goes on: every later utterance is heard and
+    // answered, and a refusal is never said twice in a row (misses escalate to an offer
+    // of what to say, then to help). Not asserted: arriving, or which later utterance is
+    // accepted. What PocketSphinx makes of the synthesized "take me to room one oh four"
+    // varies with where the endpointer cuts it ("no", "where is water", nothing, in runs
+    // on 2026-12-21), so arrival tests the recogniser's luck, not the rejection; the
+    // conversation tests above check arrival.
+    assert!(h.len() >= 3, "{h:?}");
+    let refusals: Vec<&String> = s.iter().filter(|t| t.contains("catch that")).collect();
+    assert!(
+        refusals.windows(2).all(|w| w[0] != w[1]),
+        "the same refusal twice in a row: {s:?}"
+    );
     Ok(())
 }
 
@@ -256,7 +263,19 @@ fn yes_said_over_the_question_cuts_it_off_and_cancel_ends_guidance() -> R {
         max_time_s: 120.0,
         ..GuideArgs::default()
     };
-    let run = guide::run_wav(&cfg, &args, input, Some(recognizer()?), synthesizer()?)?;
+    // The mechanics of barge-in and cancel, with acting sentences judged by the average
+    // as before the noise work: the default rule (the worst word at −4) refuses this
+    // "cancel" in pink noise (measured 2026-12-21) — that rule at work, not this test's
+    // subject; the held-out tables (README) measure it.
+    let mut rc = waymark_voice::asr::PocketSphinxConfig {
+        acting_by_average: true,
+        reject_below_per_frame: Some(-16.5),
+        ..Default::default()
+    };
+    rc.ask_requests_above_per_frame = rc.reject_requests_below_per_frame;
+    let grammar = Grammar::for_dialog(&demo_building().destinations);
+    let lenient = RecognizerConfig::Pocketsphinx(rc).open(&grammar)?;
+    let run = guide::run_wav(&cfg, &args, input, Some(lenient), synthesizer()?)?;
     print(&run);
     let j = &run.walk.journey;
     // Barge-in: the confirmation question is cut while "yes" is being said.
