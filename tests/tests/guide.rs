@@ -206,9 +206,10 @@ fn speech_outside_the_grammar_is_rejected_and_answered_calmly() -> R {
     // on 2026-12-21), so arrival tests the recogniser's luck, not the rejection; the
     // conversation tests above check arrival.
     assert!(h.len() >= 3, "{h:?}");
-    let refusals: Vec<&String> = s.iter().filter(|t| t.contains("catch that")).collect();
+    // (An understood utterance between two misses starts the count again.)
     assert!(
-        refusals.windows(2).all(|w| w[0] != w[1]),
+        !s.windows(2)
+            .any(|w| w[0] == w[1] && w[0].contains("catch that")),
         "the same refusal twice in a row: {s:?}"
     );
     Ok(())
