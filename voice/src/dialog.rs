@@ -457,6 +457,19 @@ fn bear_prompt(angle_rad: f64) -> Prompt {
     }
 }
 
+/// The change to the voice a voice-setting intent asks for.
+fn voice_change(intent: &Intent) -> Option<VoiceChange> {
+    Some(match intent {
+        Intent::SpeechRate { faster: true } => VoiceChange::Faster,
+        Intent::SpeechRate { faster: false } => VoiceChange::Slower,
+        Intent::Volume { louder: true } => VoiceChange::Louder,
+        Intent::Volume { louder: false } => VoiceChange::Quieter,
+        Intent::Detail { more: true } => VoiceChange::MoreDetail,
+        Intent::Detail { more: false } => VoiceChange::LessDetail,
+        _ => return None,
+    })
+}
+
 fn turn_prompt(angle_rad: f64) -> Prompt {
     Prompt::Turn {
         side: side_of(angle_rad),
@@ -1192,29 +1205,10 @@ impl Dialog {
         let intent = intent::parse(text);
         match intent {
             Intent::AroundMe => return self.around_me(out),
-            Intent::SpeechRate { faster } => {
-                let change = if faster {
-                    VoiceChange::Faster
-                } else {
-                    VoiceChange::Slower
-                };
-                return self.change_voice(change, out);
-            }
-            Intent::Volume { louder } => {
-                let change = if louder {
-                    VoiceChange::Louder
-                } else {
-                    VoiceChange::Quieter
-                };
-                return self.change_voice(change, out);
-            }
-            Intent::Detail { more } => {
-                let change = if more {
-                    VoiceChange::MoreDetail
-                } else {
-                    VoiceChange::LessDetail
-                };
-                return self.change_voice(change, out);
+            Intent::SpeechRate { .. } | Intent::Volume { .. } | Intent::Detail { .. } => {
+                if let Some(change) = voice_change(&intent) {
+                    return self.change_voice(change, out);
+                }
             }
             Intent::Pause => return self.pause(out),
             Intent::Resume => return self.resume(out),
