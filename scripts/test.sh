@@ -12,7 +12,8 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/waymark-target}"
 export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 
-step() { printf '\n==> %s\n' "$*"; }
+start=$SECONDS
+step() { printf '\n==> [%4d s] %s\n' "$((SECONDS - start))" "$*"; }
 
 step "toolchain"
 cargo --version
@@ -89,4 +90,4 @@ test -s "$out/demo.png"
 rm -rf "$out"
 
 echo
-echo "all checks passed"
+echo "all checks passed in $((SECONDS - start)) s"
