@@ -64,21 +64,26 @@ fn every_new_command_is_heard_from_a_wav() {
     }
 }
 
-fn score(dir: &Path, noise: Option<(&str, f64)>) -> anyhow::Result<Table> {
+/// Scores the held-out split, or only its sentences outside the grammar (`oog_only`).
+fn score(dir: &Path, noise: Option<(&str, f64)>, oog_only: bool) -> anyhow::Result<Table> {
     let cfg = Config::default();
     let args = ListenArgs {
         noise: noise.map(|(n, _)| dir.join("noise").join(format!("{n}.wav"))),
         snr: noise.map(|(_, s)| s),
         ..ListenArgs::default()
     };
-    let items = listen_cmd::read_manifest(&dir.join("manifest.tsv"), Some("heldout"))?;
+    let mut items = listen_cmd::read_manifest(&dir.join("manifest.tsv"), Some("heldout"))?;
+    if oog_only {
+        items.retain(|i| i.truth.as_ref().is_some_and(|t| !t.in_grammar));
+    }
     let results = listen_cmd::hear_all(&cfg, &args, &items, |_, _| Ok(()))?;
     Ok(Table::of(&results))
 }
 
 /// The safety rule on held-out voices and sentences: nothing said outside the grammar
 /// acts, in clean speech and in babble at 10 dB; in clean speech at most 2 % of in-grammar
-/// sentences reach a wrong intent. (Measured: 0 and 0 acting, 3 of 468 wrong in clean
+/// sentences reach a wrong intent. (In babble only the sentences outside the grammar are
+/// played, which is all the rule needs: the whole table is `waymark listen`'s.) (Measured: 0 and 0 acting, 3 of 468 wrong in clean
 /// speech; in babble 49 of 468 are wrong, most of them a room number heard as another,
 /// which the dialog confirms before walking — not asserted, reported in the README. In
 /// pink noise at 10 dB one chatter sentence became "no": not held here either.)
@@ -89,17 +94,18 @@ fn held_out_speech_never_acts_from_outside_the_grammar() {
         return;
     };
     for noise in [None, Some(("babble", 10.0))] {
-        let t = score(&dir, noise).unwrap();
-        let n = t.in_grammar("all");
-        assert!(n > 100 && t.out_of_grammar("all") > 50, "{}", t.markdown());
+        let t = score(&dir, noise, noise.is_some()).unwrap();
+        assert!(t.out_of_grammar("all") > 50, "{}", t.markdown());
         assert_eq!(
             t.get("all", Outcome::OogActing),
             0,
             "{noise:?}\n{}",
             t.markdown()
         );
-        let wrong = t.get("all", Outcome::Wrong) as f64 / n as f64;
         if noise.is_none() {
+            let n = t.in_grammar("all");
+            assert!(n > 100, "{}", t.markdown());
+            let wrong = t.get("all", Outcome::Wrong) as f64 / n as f64;
             assert!(wrong <= 0.02, "wrong {wrong:.3}\n{}", t.markdown());
         }
         eprintln!("{noise:?}\n{}", t.markdown());

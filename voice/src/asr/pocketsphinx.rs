@@ -185,6 +185,20 @@ impl Decoder {
     }
 
     /// True when `word` is in the pronunciation dictionary.
+    fn pronounce(&mut self, word: &str) -> Option<String> {
+        let w = CString::new(word).ok()?;
+        // SAFETY: as in `knows`.
+        let phones = unsafe { ps_lookup_word(self.ps, w.as_ptr()) };
+        if phones.is_null() {
+            return None;
+        }
+        // SAFETY: a valid C string owned by us until freed.
+        let s = unsafe { CStr::from_ptr(phones) }.to_string_lossy().into_owned();
+        // SAFETY: as in `knows`.
+        unsafe { ckd_free(phones.cast()) };
+        Some(s)
+    }
+
     fn knows(&mut self, word: &str) -> bool {
         let Ok(w) = CString::new(word) else {
             return false;
@@ -591,9 +605,16 @@ impl Recognizer for PocketSphinx {
         let p = self.phone.as_mut().map(|(p, t)| (p.finish(), *t));
         let g = g?;
         let in_grammar = self.phrases.contains(&g.text);
+        let mut phones_dbg = String::new();
         let (phone_ascr, llr_per_frame, worst_word, confidence) = match p {
             Some((p, thresholds)) => {
                 let p = p?;
+                phones_dbg = p
+                    .segments
+                    .iter()
+                    .map(|s| format!("{}:{}-{}", s.word, s.frames.0, s.frames.1))
+                    .collect::<Vec<_>>()
+                    .join(" ");
                 let (all, worst) = if g.frames == 0 || !in_grammar {
                     (f64::NEG_INFINITY, f64::NEG_INFINITY)
                 } else {
@@ -611,6 +632,17 @@ impl Recognizer for PocketSphinx {
             ascr: phone_ascr,
             ..Decoded::default()
         };
+        let pron: Vec<String> = g
+            .text
+            .split_whitespace()
+            .map(|w| self.grammar.pronounce(w).unwrap_or_default())
+            .collect();
+        let gwords: Vec<String> = g
+            .segments
+            .iter()
+            .map(|s| format!("{}:{}-{}", s.word, s.frames.0, s.frames.1))
+            .collect();
+        tracing::debug!(pron = pron.join(" | "), gwords = gwords.join(" "), phones = phones_dbg, "phones");
         tracing::debug!(
             text = g.text,
             grammar_ascr = g.ascr,
