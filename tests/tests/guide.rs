@@ -264,19 +264,9 @@ fn yes_said_over_the_question_cuts_it_off_and_cancel_ends_guidance() -> R {
         max_time_s: 120.0,
         ..GuideArgs::default()
     };
-    // The mechanics of barge-in and cancel, with acting sentences judged by the average
-    // as before the noise work: the default rule (the worst word at −4) refuses this
-    // "cancel" in pink noise (measured 2026-12-21) — that rule at work, not this test's
-    // subject; the held-out tables (README) measure it.
-    let mut rc = waymark_voice::asr::PocketSphinxConfig {
-        acting_by_average: true,
-        reject_below_per_frame: Some(-16.5),
-        ..Default::default()
-    };
-    rc.ask_requests_above_per_frame = rc.reject_requests_below_per_frame;
-    let grammar = Grammar::for_dialog(&demo_building().destinations);
-    let lenient = RecognizerConfig::Pocketsphinx(rc).open(&grammar)?;
-    let run = guide::run_wav(&cfg, &args, input, Some(lenient), synthesizer()?)?;
+    // The default recognizer: "yes" and "cancel" have thresholds of their own (on the
+    // average over the utterance), which this "cancel" in pink noise passes.
+    let run = guide::run_wav(&cfg, &args, input, None, synthesizer()?)?;
     print(&run);
     let j = &run.walk.journey;
     // Barge-in: the confirmation question is cut while "yes" is being said.

@@ -273,14 +273,9 @@ fn the_dialog_grammar_loads_through_open() {
 #[test]
 fn pocketsphinx_conformance() {
     let grammar = Grammar::for_dialog(&demo_destinations());
-    // The trait's contract (whole or in pieces, rejection, silence), with acting words
-    // judged by the average as before the noise work: the worst-word rule refuses these
-    // fixtures' "yes" depending on the order they are heard in (cepstral mean adaptation).
-    let cfg = waymark_voice::asr::PocketSphinxConfig {
-        acting_by_average: true,
-        reject_below_per_frame: Some(-16.5),
-        ..Default::default()
-    };
+    // The trait's contract (whole or in pieces, rejection, silence) with the default
+    // thresholds.
+    let cfg = waymark_voice::asr::PocketSphinxConfig::default();
     let mut r = RecognizerConfig::Pocketsphinx(cfg).open(&grammar).unwrap();
     assert_eq!(r.name(), "pocketsphinx");
     let dir = asr_common::fixtures_dir();

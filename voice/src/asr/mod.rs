@@ -153,10 +153,10 @@ pub struct PocketSphinxConfig {
     pub phone_lm_path: PathBuf,
     /// Rejection: the acoustic log-likelihood ratio of the grammar path against a free
     /// phone loop, per 10 ms frame (score units; 0 means the grammar explains the audio
-    /// as well as free phones). This threshold is for the sentences that act at once —
-    /// answers (yes, no, "the first one"), cancel/stop, pause/resume — and applies to the
-    /// sentence's *worst-matched word* (its own frames against the phone loop's): one
-    /// forced word rejects it. `None`: no phone-loop pass (a grammar result is always
+    /// as well as free phones). This threshold is for the sentences that act at once and
+    /// have no threshold of their own in [`Self::acting_below_per_frame`] (choices: "the
+    /// first one"), and applies to the sentence's *worst-matched word* (its own frames
+    /// against the phone loop's): one forced word rejects it. `None`: no phone-loop pass (a grammar result is always
     /// accepted). Tuned on the tune split of the evaluation set
     /// (`scripts/tune-rejection.py`): the highest worst-word score of a wrong acting
     /// reading there, −4.98, plus a margin of 1.
@@ -176,10 +176,72 @@ pub struct PocketSphinxConfig {
     /// Results with a lower confidence are reported as rejected (confidence 0).
     /// Default 0: only the rejection above, which maps onto confidence 0 … 1 above it.
     pub min_confidence: f32,
-    /// The method before the noise work, for side-by-side evaluation: acting sentences
-    /// judged by the average ratio over the utterance like the others, not by their
-    /// worst-matched word. `docs/eval/old-method.toml` sets it with the old thresholds.
+    /// Acting sentences with a threshold of their own, on the average ratio over the
+    /// utterance (as the other classes); those without one are judged by their worst
+    /// word against [`Self::reject_below_per_frame`].
+    pub acting_below_per_frame: ActingThresholds,
+    /// The method before the noise work, for side-by-side evaluation: every acting
+    /// sentence judged by the average ratio against `reject_below_per_frame`, neither by
+    /// its worst word nor by a threshold of its own. `docs/eval/old-method.toml` sets it
+    /// with the old thresholds.
     pub acting_by_average: bool,
+}
+
+/// Per-intent thresholds for the sentences that act at once (average log-likelihood
+/// ratio per frame over the utterance; `None`: judged by the worst-matched word).
+///
+/// One threshold for all of them either refuses most real answers or lets chatter
+/// through as "no": what speech outside the grammar is forced onto depends on the
+/// sentence. On the tune split of the evaluation set (clean, pink and babble at 10 dB)
+/// the highest score of a reading that was not what was said was −49.7 for "yes",
+/// −33.4 for cancel/stop, −15.7 for "resume guidance", but −6.1 for "no" ("help" and
+/// "louder" in noise), −2.8 for "pause guidance" and +2.6 for a choice ("the first one"
+/// as "the third one"). Each threshold is that score plus a margin of 2, and never more
+/// lenient than a request's (−23.5): nothing acts at once on less evidence than a
+/// request needs to be asked about. Choices stay on the worst-word rule.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ActingThresholds {
+    /// "Yes", "yeah", "correct" …
+    pub yes: Option<f64>,
+    /// "No", "nope" …
+    pub no: Option<f64>,
+    /// "Cancel", "stop" …
+    pub cancel: Option<f64>,
+    /// "Pause guidance".
+    pub pause: Option<f64>,
+    /// "Resume guidance".
+    pub resume: Option<f64>,
+    /// "The first one", "option two" …
+    pub choose: Option<f64>,
+}
+
+impl Default for ActingThresholds {
+    fn default() -> Self {
+        Self {
+            yes: Some(-23.5),
+            no: Some(-4.0),
+            cancel: Some(-23.5),
+            pause: Some(-0.5),
+            resume: Some(-13.5),
+            choose: None,
+        }
+    }
+}
+
+impl ActingThresholds {
+    /// The threshold of an acting intent (by [`crate::intent::Intent::name`]).
+    pub fn of(&self, intent: &str) -> Option<f64> {
+        match intent {
+            "yes" => self.yes,
+            "no" => self.no,
+            "cancel" => self.cancel,
+            "pause" => self.pause,
+            "resume" => self.resume,
+            "choose" => self.choose,
+            _ => None,
+        }
+    }
 }
 
 impl Default for PocketSphinxConfig {
@@ -194,6 +256,7 @@ impl Default for PocketSphinxConfig {
             reject_requests_below_per_frame: -23.5,
             ask_requests_above_per_frame: -28.0,
             min_confidence: 0.0,
+            acting_below_per_frame: ActingThresholds::default(),
             acting_by_average: false,
         }
     }

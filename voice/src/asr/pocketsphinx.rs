@@ -26,13 +26,17 @@
 //! whatever its weight; it is not used.
 //!
 //! Since the noise work, the sentences that act at once (yes, no, a choice, cancel, stop,
-//! pause, resume) are judged by their *worst-matched word* instead: each word's score
-//! against the phone loop's score of the same frames. On the tune split of the evaluation
-//! set (`scripts/make-eval-set.sh`, `scripts/tune-rejection.py`) the average let 2 of 180
-//! out-of-grammar sentences through as acting commands in clean speech and 4 in pink noise
-//! at 10 dB; the worst word, at −4, none — at the cost of refusing more real answers,
-//! which the dialog then asks again. Requests between −28 and −23.5 are doubtful: the
-//! dialog asks "Did you say …?".
+//! pause, resume) each have a threshold of their own ([`crate::asr::ActingThresholds`]):
+//! what speech outside the grammar is forced onto depends on the sentence. On the tune
+//! split of the evaluation set (`scripts/make-eval-set.sh`) nothing was ever forced onto
+//! "yes" above −49.7 per frame, nor onto cancel above −33.4, while "no" took "help" in
+//! noise at −6.1. Each threshold is the highest wrong reading plus a margin, never more
+//! lenient than a request's. Choices, which "the first one" heard as "the third one"
+//! makes the hardest, are judged by their *worst-matched word* instead: each word's score
+//! against the phone loop's score of the same frames, at −4. (One worst-word rule for
+//! all acting sentences refused nine in ten real answers: "yes" and "cancel" almost
+//! never came through.) Requests between −28 and −23.5 are doubtful: the dialog asks
+//! "Did you say …?".
 //!
 //! A failed utterance never breaks the next: [`Recognizer::end`] ends both decoders'
 //! utterances whatever the first one's result, and each decoder remembers whether its
@@ -47,7 +51,7 @@ use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::path::Path;
 use std::ptr;
 
-use crate::asr::{AsrError, Grammar, Heard, PocketSphinxConfig, Recognizer};
+use crate::asr::{ActingThresholds, AsrError, Grammar, Heard, PocketSphinxConfig, Recognizer};
 use crate::intent::Stakes;
 
 /// Opaque `ps_decoder_t`.
@@ -185,20 +189,6 @@ impl Decoder {
     }
 
     /// True when `word` is in the pronunciation dictionary.
-    fn pronounce(&mut self, word: &str) -> Option<String> {
-        let w = CString::new(word).ok()?;
-        // SAFETY: as in `knows`.
-        let phones = unsafe { ps_lookup_word(self.ps, w.as_ptr()) };
-        if phones.is_null() {
-            return None;
-        }
-        // SAFETY: a valid C string owned by us until freed.
-        let s = unsafe { CStr::from_ptr(phones) }.to_string_lossy().into_owned();
-        // SAFETY: as in `knows`.
-        unsafe { ckd_free(phones.cast()) };
-        Some(s)
-    }
-
     fn knows(&mut self, word: &str) -> bool {
         let Ok(w) = CString::new(word) else {
             return false;
@@ -433,13 +423,16 @@ struct Thresholds {
     /// Requests scoring from this up to `requests` are doubtful: reported with a
     /// confidence of 0.25–0.5, which the dialog asks about ("Did you say …?").
     ask_requests: f64,
+    /// Acting sentences with a threshold of their own (on the average).
+    acting: ActingThresholds,
 }
 
 impl Thresholds {
     /// The confidence of a sentence with these scores: the average ratio over the
     /// utterance's frames, and that of its worst-matched word.
     fn confidence(&self, text: &str, llr: f64, worst: f64, acting_by_average: bool) -> f32 {
-        match crate::intent::parse(text).stakes() {
+        let intent = crate::intent::parse(text);
+        match intent.stakes() {
             Stakes::Request => {
                 let ask = self.ask_requests;
                 if llr < self.requests && llr >= ask && ask < self.requests {
@@ -451,8 +444,11 @@ impl Thresholds {
             Stakes::Question => PocketSphinx::confidence(llr, self.questions),
             Stakes::Setting => PocketSphinx::confidence(llr, self.settings),
             Stakes::Acting if acting_by_average => PocketSphinx::confidence(llr, self.strict),
-            // No word of it may be forced: the worst word's ratio decides.
-            Stakes::Acting => PocketSphinx::confidence(worst, self.strict.min(-1e-3)),
+            Stakes::Acting => match self.acting.of(intent.name()) {
+                Some(t) => PocketSphinx::confidence(llr, t.min(-1e-3)),
+                // No word of it may be forced: the worst word's ratio decides.
+                None => PocketSphinx::confidence(worst, self.strict.min(-1e-3)),
+            },
         }
     }
 }
@@ -525,6 +521,7 @@ impl PocketSphinx {
                         questions: cfg.reject_questions_below_per_frame,
                         requests: cfg.reject_requests_below_per_frame,
                         ask_requests: cfg.ask_requests_above_per_frame,
+                        acting: cfg.acting_below_per_frame,
                     },
                 ))
             }
@@ -605,16 +602,9 @@ impl Recognizer for PocketSphinx {
         let p = self.phone.as_mut().map(|(p, t)| (p.finish(), *t));
         let g = g?;
         let in_grammar = self.phrases.contains(&g.text);
-        let mut phones_dbg = String::new();
         let (phone_ascr, llr_per_frame, worst_word, confidence) = match p {
             Some((p, thresholds)) => {
                 let p = p?;
-                phones_dbg = p
-                    .segments
-                    .iter()
-                    .map(|s| format!("{}:{}-{}", s.word, s.frames.0, s.frames.1))
-                    .collect::<Vec<_>>()
-                    .join(" ");
                 let (all, worst) = if g.frames == 0 || !in_grammar {
                     (f64::NEG_INFINITY, f64::NEG_INFINITY)
                 } else {
@@ -632,17 +622,6 @@ impl Recognizer for PocketSphinx {
             ascr: phone_ascr,
             ..Decoded::default()
         };
-        let pron: Vec<String> = g
-            .text
-            .split_whitespace()
-            .map(|w| self.grammar.pronounce(w).unwrap_or_default())
-            .collect();
-        let gwords: Vec<String> = g
-            .segments
-            .iter()
-            .map(|s| format!("{}:{}-{}", s.word, s.frames.0, s.frames.1))
-            .collect();
-        tracing::debug!(pron = pron.join(" | "), gwords = gwords.join(" "), phones = phones_dbg, "phones");
         tracing::debug!(
             text = g.text,
             grammar_ascr = g.ascr,
