@@ -5,6 +5,7 @@
 //! two pipelines (prepare a building, guide a person) are `waymark-pipeline`.
 
 pub mod config;
+pub mod conversations;
 pub mod demo;
 #[cfg(feature = "opencv")]
 pub mod detect_cmd;

@@ -70,6 +70,11 @@ pub struct ListenArgs {
     /// Noise (or silence) after each recording, seconds (default 1.5 with --noise, else 0).
     #[arg(long, value_name = "S")]
     pub tail_s: Option<f64>,
+    /// With --manifest: score whole conversations instead of single recordings — each
+    /// voice asks for each destination it has a recording of and confirms with its own
+    /// "yes", up to three attempts per turn, and the simulated walk must arrive.
+    #[arg(long, requires = "manifest")]
+    pub conversations: bool,
 }
 
 /// One recording to hear, and what was said in it when known.
@@ -81,6 +86,10 @@ pub struct Item {
     pub truth: Option<Truth>,
     /// `family/speed` for the table (from a manifest).
     pub group: String,
+    /// Who said it: `family voice` (from a manifest; empty otherwise).
+    pub voice: String,
+    /// How fast: `slow`, `normal`, `fast` (from a manifest; empty otherwise).
+    pub speed: String,
 }
 
 /// What was said in a recording.
@@ -103,7 +112,7 @@ pub fn read_manifest(path: &Path, split: Option<&str>) -> anyhow::Result<Vec<Ite
             continue;
         }
         let f: Vec<&str> = line.split('\t').collect();
-        let [file, s, family, _voice, speed, in_grammar, text] = f[..] else {
+        let [file, s, family, voice, speed, in_grammar, text] = f[..] else {
             bail!(
                 "{}:{}: expected 7 tab-separated fields (file, split, family, voice, speed, in_grammar, text), got {}",
                 path.display(),
@@ -130,6 +139,8 @@ pub fn read_manifest(path: &Path, split: Option<&str>) -> anyhow::Result<Vec<Ite
                 in_grammar,
             }),
             group: format!("{family} {speed}"),
+            voice: format!("{family} {voice}"),
+            speed: speed.to_owned(),
         });
     }
     if items.is_empty() {
@@ -174,8 +185,16 @@ pub enum Outcome {
     OogRejected,
     /// Outside the grammar, a question or a request (confirmed before anything happens).
     OogHarmless,
-    /// Outside the grammar, acted on as yes, no, a choice, cancel, pause or resume.
+    /// Outside the grammar, acted on as yes, no, a choice, cancel or resume.
     OogActing,
+    /// Outside the grammar, acted on as stop or pause only: the wearer stands still
+    /// until "resume guidance" (an acting accept too, in the table's "acting" column).
+    OogHalt,
+}
+
+/// True for the acting intents that only make the wearer stand still.
+pub fn halts(intent: &Intent) -> bool {
+    matches!(intent, Intent::Stop | Intent::Pause)
 }
 
 /// The utterance of a file that counts: the first acted on, else the first asked about,
@@ -224,11 +243,17 @@ pub fn outcome(dialog: &Dialog, truth: &Truth, utterances: &[Utterance]) -> Outc
         } else {
             Outcome::AskedRight
         }
+    } else if acted.iter().any(|u| {
+        u.accepted()
+            && u.interpretation.intent.stakes() == Stakes::Acting
+            && !halts(&u.interpretation.intent)
+    }) {
+        Outcome::OogActing
     } else if acted
         .iter()
         .any(|u| u.accepted() && u.interpretation.intent.stakes() == Stakes::Acting)
     {
-        Outcome::OogActing
+        Outcome::OogHalt
     } else if acted.is_empty() {
         Outcome::OogRejected
     } else {
@@ -247,6 +272,48 @@ fn offset_for(path: &Path, len: usize) -> usize {
         h = (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3);
     }
     (h % len.max(1) as u64) as usize
+}
+
+/// Plays recordings as `listen` hears them: in the noise bed at the SNR when given, with
+/// noise (or silence) before and after.
+pub struct Player {
+    noise: Option<Vec<i16>>,
+    snr_db: Option<f64>,
+    lead: usize,
+    tail: usize,
+}
+
+impl Player {
+    /// The player of these arguments, with the noise bed already read.
+    pub fn new(args: &ListenArgs, noise: Option<Vec<i16>>) -> Self {
+        let with_noise = noise.is_some();
+        let samples = |s: Option<f64>, default: f64| {
+            (s.unwrap_or(if with_noise { default } else { 0.0 }).max(0.0) * f64::from(RATE_HZ))
+                as usize
+        };
+        Self {
+            snr_db: args.snr.filter(|_| with_noise),
+            lead: samples(args.lead_s, 1.0),
+            tail: samples(args.tail_s, 1.5),
+            noise,
+        }
+    }
+
+    /// A recording as played (16 kHz mono).
+    pub fn pcm(&self, path: &Path) -> anyhow::Result<Vec<i16>> {
+        let speech = audio::wav::read_16k(path)?.samples;
+        let noise = self.noise.as_deref().unwrap_or(&[]);
+        Ok(mix::in_noise(
+            &speech,
+            noise,
+            Mix {
+                snr_db: self.snr_db,
+                lead: self.lead,
+                tail: self.tail,
+                offset: offset_for(path, noise.len()),
+            },
+        ))
+    }
 }
 
 /// Hears every item (mixed into `noise` at `snr_db` when given) and scores it.
@@ -269,25 +336,10 @@ pub fn hear_all(
         Some(path) => Some(audio::wav::read_16k(path)?.samples),
         None => None,
     };
-    let with_noise = noise.is_some();
-    let samples = |s: Option<f64>, default: f64| {
-        (s.unwrap_or(if with_noise { default } else { 0.0 }).max(0.0) * f64::from(RATE_HZ)) as usize
-    };
-    let (lead, tail) = (samples(args.lead_s, 1.0), samples(args.tail_s, 1.5));
+    let player = Player::new(args, noise);
     let mut all = Vec::with_capacity(items.len());
     for item in items {
-        let speech = audio::wav::read_16k(&item.path)?.samples;
-        let noise = noise.as_deref().unwrap_or(&[]);
-        let pcm = mix::in_noise(
-            &speech,
-            noise,
-            Mix {
-                snr_db: args.snr.filter(|_| with_noise),
-                lead,
-                tail,
-                offset: offset_for(&item.path, noise.len()),
-            },
-        );
+        let pcm = player.pcm(&item.path)?;
         let t0 = Instant::now();
         let utterances = listen::listen(&pcm, &cfg.voice.vad, recognizer.as_mut(), &dialog)
             .with_context(|| format!("the recognizer failed on {}", item.path.display()))?;
@@ -429,7 +481,7 @@ impl Table {
     /// Out-of-grammar recordings of a group.
     pub fn out_of_grammar(&self, group: &str) -> usize {
         use Outcome::*;
-        [OogRejected, OogHarmless, OogActing]
+        [OogRejected, OogHarmless, OogActing, OogHalt]
             .iter()
             .map(|&o| self.get(group, o))
             .sum()
@@ -439,7 +491,7 @@ impl Table {
     pub fn markdown(&self) -> String {
         use Outcome::*;
         let mut s = String::from(
-            "| group | in grammar | right | asked (right) | rejected | wrong | out of grammar | rejected | harmless | acting |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+            "| group | in grammar | right | asked (right) | rejected | wrong | out of grammar | rejected | harmless | acting | of which stop/pause only |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
         );
         let mut groups: Vec<&String> = self.rows.keys().filter(|g| *g != "all").collect();
         let all = "all".to_owned();
@@ -457,7 +509,7 @@ impl Table {
                 }
             };
             s.push_str(&format!(
-                "| {g} | {n} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {g} | {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 pct(self.get(g, Right)),
                 self.get(g, AskedRight),
                 self.get(g, Rejected),
@@ -465,7 +517,8 @@ impl Table {
                 self.out_of_grammar(g),
                 self.get(g, OogRejected),
                 self.get(g, OogHarmless),
-                self.get(g, OogActing),
+                self.get(g, OogActing) + self.get(g, OogHalt),
+                self.get(g, OogHalt),
             ));
         }
         s
@@ -481,6 +534,8 @@ pub fn run(cfg: &Config, args: &ListenArgs) -> anyhow::Result<()> {
             path: p.clone(),
             truth: None,
             group: String::new(),
+            voice: String::new(),
+            speed: String::new(),
         })
         .collect();
     if let Some(m) = &args.manifest {
@@ -488,6 +543,12 @@ pub fn run(cfg: &Config, args: &ListenArgs) -> anyhow::Result<()> {
     }
     if items.is_empty() {
         bail!("give recordings to listen to (IN.wav …) or --manifest FILE");
+    }
+    if args.conversations {
+        let runs = crate::conversations::run_all(cfg, args, &items)?;
+        let mut stdout = std::io::stdout().lock();
+        writeln!(stdout, "{}", crate::conversations::markdown(&runs))?;
+        return Ok(());
     }
     let mut stdout = std::io::stdout().lock();
     let results = hear_all(cfg, args, &items, |s, dialog| {

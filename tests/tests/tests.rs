@@ -14,8 +14,9 @@
 //!   every edge and running OpenCV's detector (feature `opencv`).
 //! - `sites`: a building that is not the demo (the Willow Garage office with its
 //!   destinations file), prepared once for the tests that walk through it.
-//! - `speech`: every new voice command from a WAV; the held-out evaluation set never
-//!   acts on speech outside the grammar (feature `pocketsphinx`).
+//! - `speech`: every new voice command from a WAV; speech of the held-out evaluation set
+//!   from outside the grammar never moves the wearer; a conversation scored from
+//!   recordings (feature `pocketsphinx`).
 
 mod demo;
 #[cfg(all(feature = "pocketsphinx", feature = "espeak"))]

@@ -1211,6 +1211,11 @@ impl Dialog {
                 }
             }
             Intent::Pause => return self.pause(out),
+            Intent::Stop if self.guidance.is_some() => {
+                self.paused = true;
+                return self.say(Prompt::Stopped, Mode::Always, out);
+            }
+            Intent::Stop => return self.cancel(out),
             Intent::Resume => return self.resume(out),
             Intent::Cancel => return self.cancel(out),
             Intent::Repeat => return self.repeat(out),

@@ -27,8 +27,13 @@ pub enum Intent {
     WhereAmI,
     /// "Repeat", "say that again", "what did you say".
     Repeat,
-    /// "Cancel", "stop", "never mind".
+    /// "Cancel", "never mind": ends the route (or the question).
     Cancel,
+    /// "Stop", "halt": during guidance the wearer stands still and guidance waits, as
+    /// after "pause guidance", until "resume guidance" (or "cancel" ends the route);
+    /// otherwise as [`Intent::Cancel`]. Stopping at once is the safe direction; ending
+    /// the route is not needed for it, so a "stop" heard in chatter costs one "resume".
+    Stop,
     /// "Yes", "yeah", "yes please", "correct".
     Yes,
     /// "No", "nope".
@@ -95,6 +100,7 @@ impl Intent {
             Intent::WhereAmI => "where_am_i",
             Intent::Repeat => "repeat",
             Intent::Cancel => "cancel",
+            Intent::Stop => "stop",
             Intent::Yes => "yes",
             Intent::No => "no",
             Intent::Choose { .. } => "choose",
@@ -132,6 +138,7 @@ impl Intent {
             | Intent::No
             | Intent::Choose { .. }
             | Intent::Cancel
+            | Intent::Stop
             | Intent::Pause
             | Intent::Resume
             | Intent::Unknown => Stakes::Acting,
@@ -330,7 +337,9 @@ const YES: &[&str] = &[
 const NO: &[&str] = &["no", "nope", "nah", "negative", "wrong", "incorrect"];
 
 /// Words that, first in an utterance, mean cancel, and words that may follow them.
-const CANCEL: &[&str] = &["cancel", "stop", "quit", "abort", "halt"];
+const CANCEL: &[&str] = &["cancel", "quit", "abort"];
+/// Words that, first in an utterance, mean stop (followed by any of `CANCEL_TAIL`).
+const STOP: &[&str] = &["stop", "halt"];
 const CANCEL_TAIL: &[&str] = &[
     "guidance",
     "guiding",
@@ -498,6 +507,9 @@ fn parse_words(w: &[&str]) -> Intent {
     if CANCEL.contains(&first) && rest.iter().all(|r| CANCEL_TAIL.contains(r)) {
         return Intent::Cancel;
     }
+    if STOP.contains(&first) && rest.iter().all(|r| CANCEL_TAIL.contains(r)) {
+        return Intent::Stop;
+    }
     if REPEAT.contains(&first) && rest.iter().all(|r| REPEAT_TAIL.contains(r)) {
         return Intent::Repeat;
     }
@@ -648,8 +660,11 @@ mod tests {
         assert_eq!(parse("say that again"), Intent::Repeat);
         assert_eq!(parse("What did you say?"), Intent::Repeat);
         assert_eq!(parse("cancel"), Intent::Cancel);
-        assert_eq!(parse("Stop!"), Intent::Cancel);
-        assert_eq!(parse("stop navigation"), Intent::Cancel);
+        assert_eq!(parse("Stop!"), Intent::Stop);
+        assert_eq!(parse("stop guidance"), Intent::Stop);
+        assert_eq!(parse("cancel the route"), Intent::Cancel);
+        assert_eq!(parse("stop navigation"), Intent::Stop);
+        assert_eq!(parse("quit navigation"), Intent::Cancel);
         assert_eq!(parse("never mind"), Intent::Cancel);
         assert_eq!(parse("help"), Intent::Help);
         assert_eq!(parse("what can I say"), Intent::Help);

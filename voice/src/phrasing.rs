@@ -508,6 +508,7 @@ impl Phraser {
             }
             .to_string(),
             Prompt::Paused => "Guidance paused. Please stand still. Say resume when you are ready.".to_string(),
+            Prompt::Stopped => "Stopped. Please stand still. Say resume guidance to go on, or cancel to end the route.".to_string(),
             Prompt::Resumed => "Resuming guidance.".to_string(),
             Prompt::WhereAmI {
                 place,
@@ -545,7 +546,7 @@ impl Phraser {
                 format!("You are being guided to {}. Say cancel first.", mid(place))
             }
             Prompt::Help { guiding: true } => {
-                "You can say: repeat, how far, where am I, what is around me, pause guidance, speak faster or slower, louder or quieter, or cancel."
+                "You can say: stop, repeat, how far, where am I, what is around me, pause guidance, speak faster or slower, louder or quieter, or cancel."
                     .to_string()
             }
             Prompt::Help { guiding: false } => {

@@ -317,6 +317,9 @@ pub enum Prompt {
     },
     /// "Guidance paused. Say resume when you are ready." (the wearer stands still)
     Paused,
+    /// "Stopped. Please stand still. Say resume guidance to go on, or cancel to end the
+    /// route." ("stop" during guidance)
+    Stopped,
     /// "Resuming guidance."
     Resumed,
     /// "You are near room 103. It is ahead on your left, about 2 metres."
@@ -436,6 +439,7 @@ impl Prompt {
             | Prompt::Arrived { .. }
             | Prompt::Cancelled
             | Prompt::Paused
+            | Prompt::Stopped
             | Prompt::NoRoute { .. } => Some(Motion::Halt),
             _ => None,
         }

@@ -558,7 +558,17 @@ fn cancel_mid_route() {
     let mut sc = guiding_to_104(expert());
     sc.pose(3.0, 0.0, 0.0, 0.2);
     sc.pose(5.0, 0.0, 0.0, 0.8);
-    assert_eq!(sc.hear("stop"), s(&["Guidance cancelled.", "[finished]"]));
+    // "Stop" halts at once and keeps the route: no movement prompt until "resume".
+    assert_eq!(
+        sc.hear("stop"),
+        s(&[
+            "Stopped. Please stand still. Say resume guidance to go on, or cancel to end the route."
+        ])
+    );
+    assert!(sc.dialog.paused());
+    assert!(matches!(sc.dialog.state(), State::Guiding { .. }));
+    assert_eq!(sc.pose(5.5, 0.0, 0.0, 0.9), s(&[]));
+    assert_eq!(sc.hear("cancel"), s(&["Guidance cancelled.", "[finished]"]));
     assert_eq!(sc.dialog.state(), &State::Ready);
     assert!(sc.dialog.guide().is_none());
     assert_eq!(sc.pose(6.0, 0.0, 0.0, 1.0), s(&[]));
@@ -1052,7 +1062,7 @@ fn busy_help_and_how_far_during_guidance() {
     assert_eq!(
         sc.hear("help"),
         s(&[
-            "You can say: repeat, how far, where am I, what is around me, pause guidance, speak faster or slower, louder or quieter, or cancel."
+            "You can say: stop, repeat, how far, where am I, what is around me, pause guidance, speak faster or slower, louder or quieter, or cancel."
         ])
     );
     assert_eq!(sc.hear("yes"), s(&[]));

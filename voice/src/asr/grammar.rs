@@ -50,7 +50,7 @@ fn fixed_sentences() -> Vec<(&'static str, Intent)> {
         ("nope", No),
         ("no thanks", No),
         ("cancel", Cancel),
-        ("stop", Cancel),
+        ("stop", Stop),
         ("never mind", Cancel),
         ("where am i", WhereAmI),
         ("repeat", Repeat),

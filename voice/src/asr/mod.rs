@@ -188,17 +188,20 @@ pub struct PocketSphinxConfig {
 }
 
 /// Per-intent thresholds for the sentences that act at once (average log-likelihood
-/// ratio per frame over the utterance; `None`: judged by the worst-matched word).
+/// ratio per frame over the utterance; `None`: judged by the worst-matched word against
+/// [`PocketSphinxConfig::reject_below_per_frame`]).
 ///
-/// One threshold for all of them either refuses most real answers or lets chatter
-/// through as "no": what speech outside the grammar is forced onto depends on the
-/// sentence. On the tune split of the evaluation set (clean, pink and babble at 10 dB)
-/// the highest score of a reading that was not what was said was −49.7 for "yes",
-/// −33.4 for cancel/stop, −15.7 for "resume guidance", but −6.1 for "no" ("help" and
-/// "louder" in noise), −2.8 for "pause guidance" and +2.6 for a choice ("the first one"
-/// as "the third one"). Each threshold is that score plus a margin of 2, and never more
-/// lenient than a request's (−23.5): nothing acts at once on less evidence than a
-/// request needs to be asked about. Choices stay on the worst-word rule.
+/// The worst-word rule keeps chatter from acting but lets only about one real answer in
+/// ten through (tune split), which is too strict for the commands that make the wearer
+/// stop: a wearer who says "stop" must be heard. So the sentences that stop — "stop",
+/// "cancel", "pause guidance" — have thresholds of their own on the average, set on the
+/// tune split (clean, pink and babble at 10 dB): the highest score of a reading there
+/// that was not what was said, plus a margin of 2, never more lenient than a request's
+/// (−23.5): −33.4 for cancel/stop → −23.5, −2.8 for "pause guidance" → −0.5. The
+/// sentences that commit or move — "yes", "no", a choice, "resume guidance" — stay on the
+/// worst-word rule: with thresholds of their own on the average ("yes" at −23.5, where
+/// the tune split's highest wrong reading was −49.7) the held-out set heard chatter as
+/// "yes" once in pink noise at 15 dB, four times at 10 dB and twelve times at 5 dB.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ActingThresholds {
@@ -206,8 +209,10 @@ pub struct ActingThresholds {
     pub yes: Option<f64>,
     /// "No", "nope" …
     pub no: Option<f64>,
-    /// "Cancel", "stop" …
+    /// "Cancel", "never mind" …
     pub cancel: Option<f64>,
+    /// "Stop", "halt".
+    pub stop: Option<f64>,
     /// "Pause guidance".
     pub pause: Option<f64>,
     /// "Resume guidance".
@@ -219,11 +224,12 @@ pub struct ActingThresholds {
 impl Default for ActingThresholds {
     fn default() -> Self {
         Self {
-            yes: Some(-23.5),
-            no: Some(-4.0),
+            yes: None,
+            no: None,
             cancel: Some(-23.5),
+            stop: Some(-23.5),
             pause: Some(-0.5),
-            resume: Some(-13.5),
+            resume: None,
             choose: None,
         }
     }
@@ -236,6 +242,7 @@ impl ActingThresholds {
             "yes" => self.yes,
             "no" => self.no,
             "cancel" => self.cancel,
+            "stop" => self.stop,
             "pause" => self.pause,
             "resume" => self.resume,
             "choose" => self.choose,

@@ -26,17 +26,14 @@
 //! whatever its weight; it is not used.
 //!
 //! Since the noise work, the sentences that act at once (yes, no, a choice, cancel, stop,
-//! pause, resume) each have a threshold of their own ([`crate::asr::ActingThresholds`]):
-//! what speech outside the grammar is forced onto depends on the sentence. On the tune
-//! split of the evaluation set (`scripts/make-eval-set.sh`) nothing was ever forced onto
-//! "yes" above −49.7 per frame, nor onto cancel above −33.4, while "no" took "help" in
-//! noise at −6.1. Each threshold is the highest wrong reading plus a margin, never more
-//! lenient than a request's. Choices, which "the first one" heard as "the third one"
-//! makes the hardest, are judged by their *worst-matched word* instead: each word's score
-//! against the phone loop's score of the same frames, at −4. (One worst-word rule for
-//! all acting sentences refused nine in ten real answers: "yes" and "cancel" almost
-//! never came through.) Requests between −28 and −23.5 are doubtful: the dialog asks
-//! "Did you say …?".
+//! pause, resume) are judged more strictly. Those that commit or move the wearer (yes,
+//! no, a choice, resume) by their *worst-matched word*: each word's score against the
+//! phone loop's score of the same frames, at −4 — just above every wrong acting reading
+//! of the tune split (`scripts/make-eval-set.sh`, `scripts/tune-rejection.py`) plus a
+//! margin. Those that stop the wearer (stop, cancel, pause) by the average, each against
+//! a threshold of its own ([`crate::asr::ActingThresholds`]): the worst-word rule let only
+//! one real "cancel" in ten through, and a wearer who says "stop" must be heard. Requests
+//! between −28 and −23.5 are doubtful: the dialog asks "Did you say …?".
 //!
 //! A failed utterance never breaks the next: [`Recognizer::end`] ends both decoders'
 //! utterances whatever the first one's result, and each decoder remembers whether its
