@@ -118,19 +118,31 @@ speeds=(slow normal fast)
 stretch() { case $1 in slow) echo 1.2 ;; normal) echo 1.0 ;; fast) echo 0.83 ;; esac; }
 wpm() { case $1 in slow) echo 135 ;; normal) echo 165 ;; fast) echo 200 ;; esac; }
 
-# synth FAMILY VOICE SPEED TEXT OUT
+# synth FAMILY VOICE SPEED TEXT OUT (its scratch files are its own, so several run at once)
 synth() {
   local family=$1 voice=$2 speed=$3 text=$4 dst=$5
+  local raw="$tmp/raw-$BASHPID.wav" done="$tmp/out-$BASHPID.wav"
   case $family in
-    espeak-ng) espeak-ng -v "$voice" -s "$(wpm "$speed")" -w "$tmp/raw.wav" "$text" ;;
-    flite) flite -voice "$voice" --setf duration_stretch="$(stretch "$speed")" -t "$text" -o "$tmp/raw.wav" ;;
+    espeak-ng) espeak-ng -v "$voice" -s "$(wpm "$speed")" -w "$raw" "$text" ;;
+    flite) flite -voice "$voice" --setf duration_stretch="$(stretch "$speed")" -t "$text" -o "$raw" ;;
     festival)
       printf '%s\n' "$text" | text2wave -eval "(voice_$voice)" \
-        -eval "(Parameter.set 'Duration_Stretch $(stretch "$speed"))" -o "$tmp/raw.wav" ;;
+        -eval "(Parameter.set 'Duration_Stretch $(stretch "$speed"))" -o "$raw" ;;
   esac
   # Written beside, then renamed: an interrupted run never leaves half a file.
-  sox -R "$tmp/raw.wav" "${fmt[@]}" "$tmp/out.wav" norm -3
-  mv "$tmp/out.wav" "$dst"
+  sox -R "$raw" "${fmt[@]}" "$done" norm -3
+  mv "$done" "$dst"
+}
+
+# The sentences are synthesised one per core at a time; any failure fails the script.
+jobs_max="$(nproc 2>/dev/null || echo 2)"
+spawn() {
+  while (($(jobs -rp | wc -l) >= jobs_max)); do wait -n; done
+  synth "$@" &
+}
+wait_all() {
+  local p
+  for p in $(jobs -p); do wait "$p"; done
 }
 
 manifest="$out/manifest.tsv"
@@ -142,7 +154,7 @@ emit() { # split family voice list-name flag
   for speed in "${speeds[@]}"; do
     for text in "${list[@]}"; do
       local file="speech/$family-${voice//+/-}-$speed-${text// /-}.wav"
-      if [[ ! -s $out/$file ]]; then synth "$family" "$voice" "$speed" "$text" "$out/$file"; fi
+      if [[ ! -s $out/$file ]]; then spawn "$family" "$voice" "$speed" "$text" "$out/$file"; fi
       printf '%s\t%s\t%s\t%s\t%s\t%s\t%s\n' "$file" "$split" "$family" "$voice" "$speed" "$flag" "$text" >> "$manifest.tmp"
       n=$((n + 1))
     done
@@ -158,6 +170,7 @@ for v in "flite awb" "flite rms" "flite slt" "festival ked_diphone" "festival cm
   emit heldout "$family" "$voice" heldout_in true
   emit heldout "$family" "$voice" heldout_out false
 done
+wait_all
 
 # Real people (Debian's pocketsphinx-testdata), all outside the grammar: card names,
 # digit strings, "go forward ten meters", audiobook sentences.

@@ -58,7 +58,7 @@ export VOSK_LIB_DIR="${VOSK_LIB_DIR:-$HOME/.cache/waymark-vosk/0.3.45}"
 scripts/fetch-vosk.sh "$VOSK_LIB_DIR"
 
 step "speech evaluation set"
-# Synthesised once into the cache (about 4 minutes, 66 MB); the speech tests score its
+# Synthesised once into the cache (about 1.5 minutes on two cores, 66 MB); the speech tests score its
 # held-out part.
 export WAYMARK_EVAL_DIR="${WAYMARK_EVAL_DIR:-$HOME/.cache/waymark-eval/v1}"
 if [ ! -s "$WAYMARK_EVAL_DIR/manifest.tsv" ]; then

@@ -264,8 +264,9 @@ fn yes_said_over_the_question_cuts_it_off_and_cancel_ends_guidance() -> R {
         max_time_s: 120.0,
         ..GuideArgs::default()
     };
-    // The default recognizer: "yes" and "cancel" have thresholds of their own (on the
-    // average over the utterance), which this "cancel" in pink noise passes.
+    // The default recognizer: "cancel" has a threshold of its own (on the average over
+    // the utterance), which this "cancel" in pink noise passes; "yes" is on the
+    // worst-word rule, and this "yes" passes it.
     let run = guide::run_wav(&cfg, &args, input, None, synthesizer()?)?;
     print(&run);
     let j = &run.walk.journey;
