@@ -13,7 +13,13 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/waymark-target}"
 export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
 
 start=$SECONDS
-step() { printf '\n==> [%4d s] %s\n' "$((SECONDS - start))" "$*"; }
+# Each step prints the seconds since the start and the load average, and the busiest
+# processes, so that a slow CI log shows where the time went and whether something else
+# was using the cores.
+step() {
+  printf '\n==> [%4d s, load %s] %s\n' "$((SECONDS - start))" "$(cut -d' ' -f1-3 /proc/loadavg 2>/dev/null)" "$*"
+  ps -eo pcpu=,etimes=,comm= --sort=-pcpu 2>/dev/null | head -n 3 | sed 's/^/    busiest: /' || true
+}
 
 step "toolchain"
 cargo --version
