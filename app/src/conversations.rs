@@ -99,19 +99,11 @@ pub fn run_all(
     args: &ListenArgs,
     items: &[Item],
 ) -> anyhow::Result<Vec<Conversation>> {
-    let site_args = SiteArgs {
-        bundle: args.bundle.clone(),
-        map: args.map.clone(),
-        from: None,
-    };
+    let site_args = args.site();
     let site = site_args.load(cfg)?;
     let destinations = site.bundle.destinations.clone();
     let reader = Dialog::new(destinations.clone(), cfg.dialog.clone());
-    let noise = match &args.noise {
-        Some(path) => Some(waymark_voice::audio::wav::read_16k(path)?.samples),
-        None => None,
-    };
-    let player = Player::new(args, noise);
+    let player = Player::new(args)?;
     let mut voices: BTreeMap<&str, Wearer> = BTreeMap::new();
     for item in items {
         let Some(truth) = item.truth.as_ref().filter(|t| t.in_grammar) else {

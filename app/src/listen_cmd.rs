@@ -77,6 +77,17 @@ pub struct ListenArgs {
     pub conversations: bool,
 }
 
+impl ListenArgs {
+    /// The building whose destinations make the grammar.
+    pub fn site(&self) -> SiteArgs {
+        SiteArgs {
+            bundle: self.bundle.clone(),
+            map: self.map.clone(),
+            from: None,
+        }
+    }
+}
+
 /// One recording to hear, and what was said in it when known.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Item {
@@ -187,14 +198,10 @@ pub enum Outcome {
     OogHarmless,
     /// Outside the grammar, acted on as yes, no, a choice, cancel or resume.
     OogActing,
-    /// Outside the grammar, acted on as stop or pause only: the wearer stands still
-    /// until "resume guidance" (an acting accept too, in the table's "acting" column).
+    /// Outside the grammar, acted on as stop or pause only
+    /// ([`Intent::only_halts`]): the wearer stands still until "resume guidance" (an
+    /// acting accept too, in the table's "acting" column).
     OogHalt,
-}
-
-/// True for the acting intents that only make the wearer stand still.
-pub fn halts(intent: &Intent) -> bool {
-    matches!(intent, Intent::Stop | Intent::Pause)
 }
 
 /// The utterance of a file that counts: the first acted on, else the first asked about,
@@ -243,21 +250,21 @@ pub fn outcome(dialog: &Dialog, truth: &Truth, utterances: &[Utterance]) -> Outc
         } else {
             Outcome::AskedRight
         }
-    } else if acted.iter().any(|u| {
-        u.accepted()
-            && u.interpretation.intent.stakes() == Stakes::Acting
-            && !halts(&u.interpretation.intent)
-    }) {
-        Outcome::OogActing
-    } else if acted
-        .iter()
-        .any(|u| u.accepted() && u.interpretation.intent.stakes() == Stakes::Acting)
-    {
-        Outcome::OogHalt
-    } else if acted.is_empty() {
-        Outcome::OogRejected
     } else {
-        Outcome::OogHarmless
+        let acting: Vec<&Intent> = acted
+            .iter()
+            .filter(|u| u.accepted() && u.interpretation.intent.stakes() == Stakes::Acting)
+            .map(|u| &u.interpretation.intent)
+            .collect();
+        if acting.iter().any(|i| !i.only_halts()) {
+            Outcome::OogActing
+        } else if !acting.is_empty() {
+            Outcome::OogHalt
+        } else if acted.is_empty() {
+            Outcome::OogRejected
+        } else {
+            Outcome::OogHarmless
+        }
     }
 }
 
@@ -284,19 +291,23 @@ pub struct Player {
 }
 
 impl Player {
-    /// The player of these arguments, with the noise bed already read.
-    pub fn new(args: &ListenArgs, noise: Option<Vec<i16>>) -> Self {
+    /// The player of these arguments (it reads the noise bed).
+    pub fn new(args: &ListenArgs) -> anyhow::Result<Self> {
+        let noise = match &args.noise {
+            Some(path) => Some(audio::wav::read_16k(path)?.samples),
+            None => None,
+        };
         let with_noise = noise.is_some();
         let samples = |s: Option<f64>, default: f64| {
             (s.unwrap_or(if with_noise { default } else { 0.0 }).max(0.0) * f64::from(RATE_HZ))
                 as usize
         };
-        Self {
+        Ok(Self {
             snr_db: args.snr.filter(|_| with_noise),
             lead: samples(args.lead_s, 1.0),
             tail: samples(args.tail_s, 1.5),
             noise,
-        }
+        })
     }
 
     /// A recording as played (16 kHz mono).
@@ -323,20 +334,11 @@ pub fn hear_all(
     items: &[Item],
     mut each: impl FnMut(&Scored, &Dialog) -> anyhow::Result<()>,
 ) -> anyhow::Result<Vec<Scored>> {
-    let site = SiteArgs {
-        bundle: args.bundle.clone(),
-        map: args.map.clone(),
-        from: None,
-    }
-    .load(cfg)?;
+    let site = args.site().load(cfg)?;
     let destinations = site.bundle.destinations.clone();
     let mut recognizer = crate::guide::open_recognizer(cfg, &destinations)?;
     let dialog = Dialog::new(destinations, cfg.dialog.clone());
-    let noise = match &args.noise {
-        Some(path) => Some(audio::wav::read_16k(path)?.samples),
-        None => None,
-    };
-    let player = Player::new(args, noise);
+    let player = Player::new(args)?;
     let mut all = Vec::with_capacity(items.len());
     for item in items {
         let pcm = player.pcm(&item.path)?;

@@ -1211,10 +1211,7 @@ impl Dialog {
                 }
             }
             Intent::Pause => return self.pause(out),
-            Intent::Stop if self.guidance.is_some() => {
-                self.paused = true;
-                return self.say(Prompt::Stopped, Mode::Always, out);
-            }
+            Intent::Stop if self.guidance.is_some() => return self.halt(Prompt::Stopped, out),
             Intent::Stop => return self.cancel(out),
             Intent::Resume => return self.resume(out),
             Intent::Cancel => return self.cancel(out),
@@ -1536,8 +1533,14 @@ impl Dialog {
         if self.guidance.is_none() {
             return self.say(Prompt::NotGuiding, Mode::Always, out);
         }
+        self.halt(Prompt::Paused, out);
+    }
+
+    /// Guidance waits, the wearer standing still, until "resume guidance" ("pause
+    /// guidance" and "stop" during guidance, each with its own words).
+    fn halt(&mut self, prompt: Prompt, out: &mut Vec<Action>) {
         self.paused = true;
-        self.say(Prompt::Paused, Mode::Always, out);
+        self.say(prompt, Mode::Always, out);
     }
 
     /// "Resume guidance": the current instruction afresh, from a fresh pose.

@@ -120,6 +120,12 @@ impl Intent {
         }
     }
 
+    /// True for the acting intents that only make the wearer stand still ("stop",
+    /// "pause guidance"): a false accept of them costs a "resume", never a step.
+    pub fn only_halts(&self) -> bool {
+        matches!(self, Intent::Stop | Intent::Pause)
+    }
+
     /// What a false accept of this intent would cost. [`Intent::Unknown`] counts as
     /// acting: nothing outside the grammar may slip through on lenient evidence.
     pub fn stakes(&self) -> Stakes {

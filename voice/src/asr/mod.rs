@@ -154,10 +154,10 @@ pub struct PocketSphinxConfig {
     /// Rejection: the acoustic log-likelihood ratio of the grammar path against a free
     /// phone loop, per 10 ms frame (score units; 0 means the grammar explains the audio
     /// as well as free phones). This threshold is for the sentences that act at once and
-    /// have no threshold of their own in [`Self::acting_below_per_frame`] (choices: "the
-    /// first one"), and applies to the sentence's *worst-matched word* (its own frames
-    /// against the phone loop's): one forced word rejects it. `None`: no phone-loop pass (a grammar result is always
-    /// accepted). Tuned on the tune split of the evaluation set
+    /// have no threshold of their own in [`Self::acting_below_per_frame`] (yes, no,
+    /// choices, resume), and applies to the sentence's *worst-matched word* (its own
+    /// frames against the phone loop's): one forced word rejects it. `None`: no
+    /// phone-loop pass (a grammar result is always accepted). Tuned on the tune split of the evaluation set
     /// (`scripts/tune-rejection.py`): the highest worst-word score of a wrong acting
     /// reading there, −4.98, plus a margin of 1.
     pub reject_below_per_frame: Option<f64>,
@@ -236,16 +236,17 @@ impl Default for ActingThresholds {
 }
 
 impl ActingThresholds {
-    /// The threshold of an acting intent (by [`crate::intent::Intent::name`]).
-    pub fn of(&self, intent: &str) -> Option<f64> {
+    /// The threshold of an acting intent (`None` for the others).
+    pub fn of(&self, intent: &crate::intent::Intent) -> Option<f64> {
+        use crate::intent::Intent;
         match intent {
-            "yes" => self.yes,
-            "no" => self.no,
-            "cancel" => self.cancel,
-            "stop" => self.stop,
-            "pause" => self.pause,
-            "resume" => self.resume,
-            "choose" => self.choose,
+            Intent::Yes => self.yes,
+            Intent::No => self.no,
+            Intent::Cancel => self.cancel,
+            Intent::Stop => self.stop,
+            Intent::Pause => self.pause,
+            Intent::Resume => self.resume,
+            Intent::Choose { .. } => self.choose,
             _ => None,
         }
     }

@@ -441,7 +441,7 @@ impl Thresholds {
             Stakes::Question => PocketSphinx::confidence(llr, self.questions),
             Stakes::Setting => PocketSphinx::confidence(llr, self.settings),
             Stakes::Acting if acting_by_average => PocketSphinx::confidence(llr, self.strict),
-            Stakes::Acting => match self.acting.of(intent.name()) {
+            Stakes::Acting => match self.acting.of(&intent) {
                 Some(t) => PocketSphinx::confidence(llr, t.min(-1e-3)),
                 // No word of it may be forced: the worst word's ratio decides.
                 None => PocketSphinx::confidence(worst, self.strict.min(-1e-3)),
