@@ -52,7 +52,7 @@ pub struct DemoArgs {
     /// The building and where the wearer starts.
     #[command(flatten)]
     pub site: SiteArgs,
-    /// Folder for demo.png and transcript.txt.
+    /// Folder for demo.png, transcript.txt and track.csv (the walker's true track).
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
     /// Give up after this much simulated time, seconds.
@@ -193,7 +193,20 @@ pub fn write_walk(out: &Path, picture: &str, walk: &Walk) -> anyhow::Result<()> 
         .map(|e| format!("{e}\n"))
         .collect();
     write_atomic(&out.join("transcript.txt"), transcript.as_bytes())?;
+    write_atomic(&out.join("track.csv"), track_csv(&walk.journey).as_bytes())?;
     write_atomic(&out.join(picture), &picture_png(walk)?)
+}
+
+/// The walker's true track, one pose per line: time (s), x and y (m, map frame),
+/// heading (degrees, counter-clockwise from the map's x axis).
+pub fn track_csv(journey: &waymark_pipeline::drive::Journey) -> String {
+    let mut csv = String::from("t_s,x_m,y_m,heading_deg\n");
+    for (t, pose) in journey.track_t_s.iter().zip(&journey.track) {
+        let p = waymark_maps::pose::position(pose);
+        let h = waymark_maps::pose::heading(pose).to_degrees();
+        csv.push_str(&format!("{t:.2},{:.3},{:.3},{h:.1}\n", p.x, p.y));
+    }
+    csv
 }
 
 /// The map, path graph, markers, route, walked track and destinations as a PNG.

@@ -169,6 +169,9 @@ impl Default for GuidanceConfig {
 /// person's width (0.25 m) and a margin, metres.
 pub const BODY_MARGIN_M: f64 = 0.35;
 
+/// Half a person's width, metres: nearer than this to a wall, the body touches it.
+pub const BODY_HALF_WIDTH_M: f64 = 0.25;
+
 /// The least cross-track allowance, metres: in an aisle narrower than a person and two
 /// margins, bears keep the wearer this near the route line.
 const MIN_ALLOWANCE_M: f64 = 0.15;
@@ -176,11 +179,30 @@ const MIN_ALLOWANCE_M: f64 = 0.15;
 /// A walking wearer is left alone until this far from where they set off, metres.
 const SET_OFF_M: f64 = 0.3;
 
+/// How far a walking wearer goes on after hearing that they have arrived, metres
+/// (a reaction time at walking speed).
+const ARRIVAL_LEAD_M: f64 = 0.4;
+
 /// Within this walking distance of the goal a turn is made in place, metres.
 const FINAL_APPROACH_M: f64 = 2.0;
 
 /// Bears smaller than this are not worth saying (radians, 5°).
 const MIN_BEAR_RAD: f64 = 0.087;
+
+/// A passage with a wall nearer than this to the route line (metres; narrower than
+/// about 1 m) is narrow: a person who under-turns a walking turn by a tenth touches
+/// its wall within a few steps, so a corner into it is turned in place.
+const NARROW_SIDE_M: f64 = 0.5;
+
+/// How far beyond the wearer a passage is checked for being narrow, metres.
+const NARROW_LOOK_M: f64 = 3.0;
+
+/// Bends of the route closer together than this (metres) make one corner.
+const CORNER_MERGE_M: f64 = 1.0;
+
+/// A correction larger than this (radians, 30°) is more than "Bear left." (about 20°)
+/// can take: it is said as a turn taken walking.
+const MAX_BEAR_RAD: f64 = 0.52;
 
 /// Follows a route: which waypoint is next, and what to do now.
 #[derive(Clone, Debug)]
@@ -198,6 +220,9 @@ pub struct Guide {
     hold: Option<TurnHold>,
     /// When the last bear was asked for (or the wearer set off), seconds.
     last_correction_s: Option<f64>,
+    /// The segment walked at the last correction: the first one after a bend of the
+    /// route is not held back by the spacing (the bend is the route's, not a drift).
+    correction_segment: usize,
     /// True until the first walking update after standing: setting off counts as a
     /// correction, so the first bear comes a spacing later.
     starting: bool,
@@ -224,6 +249,11 @@ const SMOOTH_TAU_S: f64 = 0.4;
 /// after turning at least half the way, or it never started, or it took too long.
 #[derive(Clone, Copy, Debug)]
 struct TurnHold {
+    /// The segment being walked when the turn was asked for: reaching the next waypoint
+    /// ends the hold (its corner is not to be missed).
+    segment: usize,
+    smooth_t_s: f64,
+    smooth_heading_rad: f64,
     start_s: f64,
     angle_rad: f64,
     turned_rad: f64,
@@ -233,8 +263,11 @@ struct TurnHold {
 }
 
 impl TurnHold {
-    fn new(t: f64, heading_rad: f64, angle_rad: f64) -> Self {
+    fn new(t: f64, heading_rad: f64, angle_rad: f64, segment: usize) -> Self {
         Self {
+            segment,
+            smooth_t_s: t,
+            smooth_heading_rad: heading_rad,
             start_s: t,
             angle_rad,
             turned_rad: 0.0,
@@ -244,13 +277,21 @@ impl TurnHold {
         }
     }
 
-    /// Feeds a pose's heading; true once the turn has settled.
+    /// Feeds a pose's heading; true once the turn has settled. Steadiness is judged on
+    /// a running mean of the heading (time constant [`SMOOTH_TAU_S`]): one pose's heading
+    /// is off by a few degrees, which would keep a steady walker "turning".
     fn settled(&mut self, t: f64, heading_rad: f64) -> bool {
         self.turned_rad += crate::angle::difference(heading_rad, self.last_heading_rad);
         self.last_heading_rad = heading_rad;
-        if crate::angle::difference(heading_rad, self.steady_heading_rad).abs() > HOLD_STEADY_RAD {
+        let k = 1.0 - (-(t - self.smooth_t_s).max(0.0) / SMOOTH_TAU_S).exp();
+        self.smooth_t_s = t;
+        self.smooth_heading_rad +=
+            k * crate::angle::difference(heading_rad, self.smooth_heading_rad);
+        if crate::angle::difference(self.smooth_heading_rad, self.steady_heading_rad).abs()
+            > HOLD_STEADY_RAD
+        {
             self.steady_since_s = t;
-            self.steady_heading_rad = heading_rad;
+            self.steady_heading_rad = self.smooth_heading_rad;
         }
         let elapsed = t - self.start_s;
         let steady = t - self.steady_since_s >= HOLD_STEADY_S;
@@ -301,6 +342,7 @@ impl Guide {
             walking: false,
             hold: None,
             last_correction_s: None,
+            correction_segment: next,
             smooth: None,
             starting: true,
             set_off: None,
@@ -377,7 +419,16 @@ impl Guide {
         }
         let p = position(pose);
         let last = wps.len() - 1;
-        if (wps[last] - p).norm() <= self.config.arrival_radius_m {
+        // A walking wearer takes a step or so after hearing "You have arrived": said when
+        // that step brings them within reach, so that they stop there and not beyond.
+        let lead = if self.walking && self.config.calm {
+            nalgebra::Vector2::new(heading(pose).cos(), heading(pose).sin()) * ARRIVAL_LEAD_M
+        } else {
+            nalgebra::Vector2::zeros()
+        };
+        if (wps[last] - p).norm() <= self.config.arrival_radius_m
+            || (wps[last] - (p + lead)).norm() <= self.config.arrival_radius_m
+        {
             self.arrived = true;
             self.rotating = false;
             return Instruction::Arrive;
@@ -466,18 +517,25 @@ impl Guide {
         let h = heading(pose);
         if std::mem::take(&mut self.starting) {
             self.last_correction_s = stamp_s;
+            self.correction_segment = self.next;
             self.set_off = Some(position(pose));
         }
-        // Until the wearer is under way, "Go straight" may still be playing.
-        if self
+        // Until the wearer is under way, "Go straight" may still be playing: only a wall
+        // ahead is worth cutting it off for.
+        let setting_off = self
             .set_off
-            .is_some_and(|at| (position(pose) - at).norm() < SET_OFF_M)
-        {
-            return straight;
+            .is_some_and(|at| (position(pose) - at).norm() < SET_OFF_M);
+        if !setting_off {
+            self.set_off = None;
         }
-        self.set_off = None;
+        // Reaching the next corner ends a hold (its turn must not be missed); the bends
+        // inside the corner being turned do not.
+        let at_new_corner = self.hold.is_some_and(|hold| {
+            hold.segment != self.next
+                && (hold.segment..self.next).any(|i| i > 0 && self.corner_starts_at(i))
+        });
         if let (Some(hold), Some(t)) = (self.hold.as_mut(), stamp_s) {
-            if !hold.settled(t, h) {
+            if !hold.settled(t, h) && !at_new_corner {
                 return straight;
             }
             self.hold = None;
@@ -507,10 +565,25 @@ impl Guide {
             rel_rad: rel_heading,
         });
         let c = &self.config;
-        // Back onto the route line over `bear_return_m`, from the side the wearer is on.
-        let wanted = -(cross_m / c.bear_return_m.max(0.1)).atan();
-        let correction = crate::angle::difference(wanted, rel_heading);
+        // The smoothed pose, in the map frame.
+        let seg = target - prev;
+        let u = seg / seg.norm();
+        let normal = nalgebra::Vector2::new(-u.y, u.x);
+        let along_m = (position(pose) - prev).dot(&u);
+        let p_s = prev + u * along_m + normal * cross_m;
+        let h_s = u.y.atan2(u.x) + rel_heading;
+        // Back onto the route by aiming at the route `bear_return_m` ahead (pure pursuit
+        // along the polyline: across the small bends of the route, up to its next corner),
+        // so that a bend a step ahead is taken in the same correction. Near the goal, at
+        // the goal.
         let remaining_m = self.remaining_m(position(pose));
+        let aim = self.pursuit_point(along_m, c.bear_return_m.min(remaining_m).max(1.0));
+        let wanted = if (aim - p_s).norm() > 0.3 {
+            (aim - p_s).y.atan2((aim - p_s).x)
+        } else {
+            u.y.atan2(u.x)
+        };
+        let correction = crate::angle::difference(wanted, h_s);
         // Walking straight on brings the wearer within reach of the goal: no correction.
         let to_goal = wps[wps.len() - 1] - position(pose);
         let (ahead_m, abeam_m) = (
@@ -520,8 +593,23 @@ impl Guide {
         if ahead_m > 0.0 && abeam_m < c.arrival_radius_m - 0.05 && ahead_m <= FINAL_APPROACH_M {
             return straight;
         }
-        if correction.abs() > c.real_turn_rad && remaining_m <= FINAL_APPROACH_M {
-            // The last steps need a precise heading: turned in place, stopped on it.
+        if setting_off && correction.abs() <= c.real_turn_rad {
+            let (predicted_m, _, free_m) = self.predicted_offset(
+                p_s + nalgebra::Vector2::new(h_s.cos(), h_s.sin()) * c.bear_horizon_m,
+                along_m,
+                remaining_m,
+            );
+            if predicted_m.abs() <= free_m || correction.abs() < MIN_BEAR_RAD {
+                return straight;
+            }
+        }
+        let narrow = self
+            .route
+            .sides_between(self.next - 1, along_m - 0.5, along_m + NARROW_LOOK_M)
+            .is_some_and(|(left_m, right_m)| left_m.min(right_m) < NARROW_SIDE_M);
+        if correction.abs() > c.real_turn_rad && (remaining_m <= FINAL_APPROACH_M || narrow) {
+            // The last steps, and a turn into a passage too narrow for the error of a turn
+            // taken walking, need a precise heading: turned in place, stopped on it.
             self.walking = false;
             self.rotating = true;
             return Instruction::Rotate {
@@ -529,38 +617,61 @@ impl Guide {
             };
         }
         if correction.abs() > c.real_turn_rad {
-            self.hold = stamp_s.map(|t| TurnHold::new(t, h, correction));
+            self.hold = stamp_s.map(|t| TurnHold::new(t, h, correction, self.next));
             return Instruction::Turn {
                 angle_rad: correction,
             };
         }
-        let predicted_m = cross_m + c.bear_horizon_m * rel_heading.sin();
-        let spaced = match (stamp_s, self.last_correction_s) {
-            (Some(t), Some(last)) => t - last >= c.bear_min_interval_s,
-            _ => true,
+        // Where the wearer will be a few steps ahead, against the part of the route
+        // nearest to it (this segment, or one beyond a small bend), and the free space on
+        // that side there.
+        let ahead = p_s + nalgebra::Vector2::new(h_s.cos(), h_s.sin()) * c.bear_horizon_m;
+        let (predicted_m, allowance_m, free_m) = self.predicted_offset(ahead, along_m, remaining_m);
+        let (now_off_m, now_allowance_m, _) = self.predicted_offset(p_s, along_m, remaining_m);
+        // Already out of the band, or heading for the wall within a few steps:
+        // corrections may come twice as often (not more: a bear takes the wearer a moment
+        // to hear and take).
+        let interval_s = if predicted_m.abs() > free_m || now_off_m.abs() > now_allowance_m {
+            0.5 * c.bear_min_interval_s
+        } else {
+            c.bear_min_interval_s
         };
+        let spaced = self.correction_segment != self.next
+            || match (stamp_s, self.last_correction_s) {
+                (Some(t), Some(last)) => t - last >= interval_s,
+                _ => true,
+            };
+        tracing::trace!(
+            t_s = stamp_s,
+            next = self.next,
+            x = p_s.x,
+            y = p_s.y,
+            heading_deg = h_s.to_degrees(),
+            correction_deg = correction.to_degrees(),
+            predicted_m,
+            allowance_m,
+            free_m,
+            spaced,
+            "walking"
+        );
         // Near a corner the turn there re-aims the wearer.
         let corner_near = self
             .upcoming_turn(position(pose))
             .is_some_and(|t| t.distance_m <= c.bear_horizon_m);
-        // The wall on the side the wearer drifts to, over the next few steps.
-        let along_m = (position(pose) - prev).dot(&(target - prev)) / (target - prev).norm();
-        let allowance_m = self
-            .route
-            .sides_between(self.next - 1, along_m - 0.5, along_m + c.bear_horizon_m)
-            .map_or(c.bear_cross_track_m, |(left_m, right_m)| {
-                let side_m = if predicted_m >= 0.0 { left_m } else { right_m };
-                (side_m - BODY_MARGIN_M)
-                    .clamp(MIN_ALLOWANCE_M, c.bear_cross_track_m.max(MIN_ALLOWANCE_M))
-            })
-            // Nearing the goal, closer to the line, so as to pass within reach of it.
-            .min((0.1 * remaining_m).max(0.5 * c.arrival_radius_m));
         if predicted_m.abs() > allowance_m
             && correction.abs() >= MIN_BEAR_RAD
             && spaced
             && !corner_near
         {
             self.last_correction_s = stamp_s;
+            self.correction_segment = self.next;
+            if correction.abs() > MAX_BEAR_RAD {
+                // More than a bear can take: one turn, taken walking.
+                self.hold = stamp_s.map(|t| TurnHold::new(t, h, correction, self.next));
+                return Instruction::Turn {
+                    angle_rad: correction,
+                };
+            }
             return Instruction::Bear {
                 angle_rad: correction,
             };
@@ -568,8 +679,111 @@ impl Guide {
         straight
     }
 
+    /// The point `ahead_m` along the route beyond the wearer's projection (`along_m`
+    /// along the segment walked), following the route across its small bends within
+    /// [`GuidanceConfig::bear_horizon_m`] but not past its next corner (a change of direction above
+    /// [`GuidanceConfig::real_turn_rad`]) nor the goal.
+    fn pursuit_point(&self, along_m: f64, ahead_m: f64) -> Point2<f64> {
+        let wps = &self.route.waypoints;
+        let mut left_m = ahead_m;
+        let mut i = self.next;
+        let mut from = {
+            let (a, b) = (wps[i - 1], wps[i]);
+            let len = (b - a).norm();
+            a + (b - a) * (along_m.clamp(0.0, len) / len.max(1e-9))
+        };
+        loop {
+            let to = wps[i];
+            let d = (to - from).norm();
+            if d >= left_m {
+                return from + (to - from) * (left_m / d.max(1e-9));
+            }
+            let bend_far = ahead_m - left_m + d > self.config.bear_horizon_m;
+            if i + 1 >= wps.len() || self.corner_starts_at(i) || bend_far {
+                // At the corner (or the goal) the line of the last segment goes on: the
+                // corner itself is told as a turn, and aiming at its point would swing
+                // the heading as the wearer nears it. A small bend is followed only once
+                // it is a few steps ahead: aiming across one farther off cuts it, into
+                // the wall on its inside.
+                let dir = (to - wps[i - 1]) / (to - wps[i - 1]).norm().max(1e-9);
+                return to + dir * (left_m - d);
+            }
+            left_m -= d;
+            from = to;
+            i += 1;
+        }
+    }
+
+    /// The change of direction of the route at waypoint `i` (radians, left positive; 0
+    /// at the ends and at degenerate segments).
+    fn bend_rad(&self, i: usize) -> f64 {
+        let wps = &self.route.waypoints;
+        if i == 0 || i + 1 >= wps.len() {
+            return 0.0;
+        }
+        let (a, b) = (wps[i] - wps[i - 1], wps[i + 1] - wps[i]);
+        if a.norm() <= 1e-9 || b.norm() <= 1e-9 {
+            return 0.0;
+        }
+        crate::angle::difference(b.y.atan2(b.x), a.y.atan2(a.x))
+    }
+
+    /// The signed offset of `q` from the route (left positive), measured from the part of
+    /// the route nearest to it — the segment walked (the wearer is `along_m` along it), or
+    /// one after it beyond small bends — how far it may be off on that side before the
+    /// wall there comes within [`BODY_MARGIN_M`], and how far before the body touches
+    /// it ([`BODY_HALF_WIDTH_M`]), metres.
+    fn predicted_offset(&self, q: Point2<f64>, along_m: f64, remaining_m: f64) -> (f64, f64, f64) {
+        let c = &self.config;
+        let wps = &self.route.waypoints;
+        let mut best: Option<(f64, usize, f64, f64)> = None; // (distance, segment, offset, along)
+        let mut i = self.next - 1;
+        loop {
+            let (a, b) = (wps[i], wps[i + 1]);
+            if let Some((off_m, _)) = cross_track(q, 0.0, a, b) {
+                let d = distance_to_segment(q, a, b);
+                let along_q = (q - a).dot(&(b - a)) / (b - a).norm();
+                if best.is_none_or(|(bd, ..)| d < bd - 1e-9) {
+                    best = Some((d, i, off_m, along_q));
+                }
+            }
+            if i + 2 >= wps.len() || self.corner_starts_at(i + 1) {
+                break;
+            }
+            // Only the segments within a few steps.
+            if (wps[i + 1] - q).norm() > 2.0 * c.bear_horizon_m {
+                break;
+            }
+            i += 1;
+        }
+        let Some((_, segment, off_m, along_q)) = best else {
+            return (0.0, c.bear_cross_track_m, f64::INFINITY);
+        };
+        let from_m = if segment == self.next - 1 {
+            along_m - 0.5
+        } else {
+            along_q - c.bear_horizon_m
+        };
+        let side_m = self
+            .route
+            .sides_between(segment, from_m, along_q + 0.5)
+            .map(|(left_m, right_m)| if off_m >= 0.0 { left_m } else { right_m });
+        let allowance_m = side_m
+            .map_or(c.bear_cross_track_m, |side_m| {
+                (side_m - BODY_MARGIN_M)
+                    .clamp(MIN_ALLOWANCE_M, c.bear_cross_track_m.max(MIN_ALLOWANCE_M))
+            })
+            // Nearing the goal, closer to the line, so as to pass within reach of it.
+            .min((0.1 * remaining_m).max(0.5 * c.arrival_radius_m));
+        let free_m = side_m.map_or(f64::INFINITY, |side_m| {
+            (side_m - BODY_HALF_WIDTH_M).max(allowance_m)
+        });
+        (off_m, allowance_m, free_m)
+    }
+
     /// The next real turn of the route (a change of direction above
-    /// [`GuidanceConfig::real_turn_rad`] at a waypoint) ahead of `p`, if any.
+    /// [`GuidanceConfig::real_turn_rad`] at a waypoint, with the bends just after it:
+    /// see [`CORNER_MERGE_M`]) ahead of `p`, if any.
     pub fn upcoming_turn(&self, p: Point2<f64>) -> Option<UpcomingTurn> {
         let wps = &self.route.waypoints;
         if self.arrived || self.next == 0 || self.next + 1 >= wps.len() {
@@ -580,11 +794,7 @@ impl Guide {
             if i > self.next {
                 distance_m += (wps[i] - wps[i - 1]).norm();
             }
-            let (a, b) = (wps[i] - wps[i - 1], wps[i + 1] - wps[i]);
-            if a.norm() <= 1e-9 || b.norm() <= 1e-9 {
-                continue;
-            }
-            let angle_rad = crate::angle::difference(b.y.atan2(b.x), a.y.atan2(a.x));
+            let angle_rad = self.corner_rad(i);
             if angle_rad.abs() > self.config.real_turn_rad {
                 return Some(UpcomingTurn {
                     waypoint: i,
@@ -594,6 +804,28 @@ impl Guide {
             }
         }
         None
+    }
+
+    /// True when a corner (see [`Guide::corner_rad`]) starts at waypoint `i`: not inside
+    /// one, after a short segment that belongs to it.
+    fn corner_starts_at(&self, i: usize) -> bool {
+        let wps = &self.route.waypoints;
+        self.corner_rad(i).abs() > self.config.real_turn_rad
+            && (i == 0 || (wps[i] - wps[i - 1]).norm() >= CORNER_MERGE_M)
+    }
+
+    /// The change of direction at waypoint `i` together with the bends that follow it
+    /// within [`CORNER_MERGE_M`] (a corner the skeleton drew as two or three short
+    /// bends is one turn), radians, left positive.
+    fn corner_rad(&self, i: usize) -> f64 {
+        let wps = &self.route.waypoints;
+        let mut angle_rad = self.bend_rad(i);
+        let mut k = i;
+        while k + 2 < wps.len() && (wps[k + 1] - wps[k]).norm() < CORNER_MERGE_M {
+            k += 1;
+            angle_rad += self.bend_rad(k);
+        }
+        angle_rad
     }
 
     /// How far the wearer walks straight on from `p`: to the next real turn, else to

@@ -649,8 +649,8 @@ impl Planner {
     }
 
     /// The route with the free space to each side sampled every [`SIDE_STEP_M`] along its
-    /// segments (a ray across the segment, to the first cell that is not free, up to
-    /// [`SIDE_LOOKOUT_M`]).
+    /// segments (the shortest of five rays across the segment within half a step of the
+    /// sample, each to the first cell that is not free, up to [`SIDE_LOOKOUT_M`]).
     fn with_clearance(&self, mut route: Route) -> Route {
         let ray = |from: Point2<f64>, dir: nalgebra::Vector2<f64>| {
             let step = 0.5 * self.grid.resolution;
@@ -676,12 +676,20 @@ impl Planner {
             let n = (len / SIDE_STEP_M).ceil().max(1.0) as usize;
             for k in 0..=n {
                 let along_m = len * k as f64 / n as f64;
-                let p = w[0] + u * along_m;
+                // The band of the route around the sample, not one ray: a pillar or a
+                // speckle between two samples is still seen.
+                let (mut left_m, mut right_m) = (f64::INFINITY, f64::INFINITY);
+                for j in -2i32..=2 {
+                    let at = (along_m + f64::from(j) * SIDE_STEP_M / 5.0).clamp(0.0, len);
+                    let p = w[0] + u * at;
+                    left_m = left_m.min(ray(p, left));
+                    right_m = right_m.min(ray(p, -left));
+                }
                 sides.push(SideClearance {
                     segment: i,
                     along_m,
-                    left_m: ray(p, left),
-                    right_m: ray(p, -left),
+                    left_m,
+                    right_m,
                 });
             }
         }

@@ -269,6 +269,11 @@ impl NavigationSession {
                 Action::Plan { from, goals } => {
                     let result = self.plan_nearest(&from, &goals);
                     if let Ok(planned) = &result {
+                        tracing::debug!(
+                            destination = %planned.destination_id,
+                            waypoints = ?planned.route.waypoints.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>(),
+                            "route planned"
+                        );
                         out.push(Output::Routed(planned.clone()));
                     }
                     todo.extend(self.dialog.handle(Event::Route(result)));

@@ -369,6 +369,9 @@ struct Guidance {
     last_landmark_s: Option<f64>,
     /// Where and when the walking wearer was last seen making progress.
     progress: Option<(Point2<f64>, f64)>,
+    /// Where the wearer was last found standing although told to walk: stuck there a
+    /// second time, something is in the way and the route is planned afresh.
+    stuck_at: Option<Point2<f64>>,
 }
 
 impl Guidance {
@@ -387,6 +390,7 @@ impl Guidance {
             warned: None,
             last_landmark_s: None,
             progress: None,
+            stuck_at: None,
         }
     }
 }
@@ -815,6 +819,16 @@ impl Dialog {
                             if pose.stamp_s - t >= STUCK_S {
                                 g.told = None;
                                 g.progress = None;
+                                if g.stuck_at.is_some_and(|s| (p - s).norm() < STUCK_M) {
+                                    // Told afresh and still here: a way around it.
+                                    g.stuck_at = None;
+                                    g.replanning = true;
+                                    g.current = None;
+                                    says.push((Prompt::Blocked, Mode::Always));
+                                    plan = Some(vec![g.destination_id.clone()]);
+                                } else {
+                                    g.stuck_at = Some(p);
+                                }
                             }
                         }
                         _ => g.progress = Some((p, pose.stamp_s)),
@@ -822,6 +836,8 @@ impl Dialog {
                 } else {
                     g.progress = None;
                 }
+            }
+            if plan.is_none() {
                 // The guide corrects a walking wearer walking (bears, corner turns) and
                 // turns a standing one in place.
                 let calm = self.config.guidance.calm;
@@ -877,6 +893,15 @@ impl Dialog {
                                     // Once per corner; one that is already close is
                                     // told at the corner only.
                                     g.warned = Some(turn.waypoint);
+                                    tracing::debug!(
+                                        waypoint = turn.waypoint,
+                                        next = g.guide.next_index(),
+                                        distance_m = turn.distance_m,
+                                        angle_deg = turn.angle_rad.to_degrees(),
+                                        x = p.x,
+                                        y = p.y,
+                                        "turn ahead"
+                                    );
                                     if turn.distance_m >= MIN_TURN_WARNING_M {
                                         says.push((
                                             Prompt::TurnAhead {

@@ -64,11 +64,14 @@ impl TurnWords {
         }
     }
 
-    /// A turn's angle as it will be said: rounded to the step, at least one step, at
-    /// most 180° (radians, left positive).
+    /// A turn's angle as it will be said: to the step, rounded up from a quarter of a
+    /// step above the one below (80° is "about 90", 77° "about 75"), at least one step, at
+    /// most 180° (radians, left positive). People turn less than they are told to (the
+    /// simulated walker by a tenth), so of two steps the larger is said unless the
+    /// angle lies close to the smaller.
     pub fn said_rad(self, angle_rad: f64) -> f64 {
         let step = self.step_rad();
-        let n = (angle_rad.abs() / step)
+        let n = (angle_rad.abs() / step + 0.25)
             .round()
             .clamp(1.0, (180.0f64 / step.to_degrees()).round());
         n * step * if angle_rad < 0.0 { -1.0 } else { 1.0 }
@@ -447,6 +450,10 @@ impl Phraser {
                 s
             }
             Prompt::OffRoute => "You are off the route. Finding a new way.".to_string(),
+            Prompt::Blocked => {
+                "Something is in the way. Please stand still, I am finding a way around it."
+                    .to_string()
+            }
             Prompt::LookingForMarker => "Please stop, I am looking for a marker.".to_string(),
             Prompt::MarkerFound => "Marker found.".to_string(),
             Prompt::Cancelled => "Guidance cancelled.".to_string(),
@@ -807,9 +814,16 @@ mod tests {
         );
         assert_eq!(
             m.say(&Prompt::TurnBy {
-                angle_rad: -50f64.to_radians()
+                angle_rad: -48f64.to_radians()
             }),
             "Turn right, about 45 degrees."
+        );
+        // A third of a step above 45°: the larger step is said (people under-turn).
+        assert_eq!(
+            m.say(&Prompt::TurnBy {
+                angle_rad: -50f64.to_radians()
+            }),
+            "Turn right, about 60 degrees."
         );
         assert_eq!(
             m.say(&Prompt::TurnAhead {
@@ -833,5 +847,8 @@ mod tests {
         assert!((TurnWords::Degrees.said_rad(left90) - 90f64.to_radians()).abs() < 1e-12);
         assert!((TurnWords::Clock.said_rad(-0.1) + 30f64.to_radians()).abs() < 1e-12);
         assert!((TurnWords::Degrees.said_rad(3.1) - 180f64.to_radians()).abs() < 1e-12);
+        let said = |deg: f64| TurnWords::Degrees.said_rad(deg.to_radians()).to_degrees();
+        assert!((said(-82.0) + 90.0).abs() < 1e-9, "{}", said(-82.0));
+        assert!((said(77.0) - 75.0).abs() < 1e-9, "{}", said(77.0));
     }
 }

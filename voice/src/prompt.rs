@@ -278,6 +278,9 @@ pub enum Prompt {
     },
     /// "You are off the route. Finding a new way."
     OffRoute,
+    /// "Something is in the way. Please stand still, I am finding a way around it." (a
+    /// wearer told to walk who stays put, twice at one place)
+    Blocked,
     /// "Please stop, I am looking for a marker."
     LookingForMarker,
     /// "Marker found." (followed by the current instruction)
@@ -436,6 +439,7 @@ impl Prompt {
             Prompt::Stop
             | Prompt::LookingForMarker
             | Prompt::OffRoute
+            | Prompt::Blocked
             | Prompt::Arrived { .. }
             | Prompt::Cancelled
             | Prompt::Paused
@@ -481,12 +485,14 @@ impl Prompt {
         )
     }
 
-    /// True for instructions (turn, go straight, keep going): only the newest one
-    /// matters, so a newer instruction replaces one still waiting to be said, and a
-    /// safety prompt drops it. Announcements ("Marker found.", the route summary,
-    /// arrival) are not replaceable: they are said in order.
+    /// True for instructions (turn, go straight, keep going) and turn warnings ("In 4
+    /// metres, turn left."): only the newest one matters, so a newer instruction replaces
+    /// one still waiting to be said, and a safety prompt drops it — a warning that waited
+    /// behind other prompts would give a distance that is no longer true. Announcements
+    /// ("Marker found.", the route summary, arrival) are not replaceable: they are said
+    /// in order.
     pub fn is_instruction(&self) -> bool {
-        self.is_movement()
+        self.is_movement() || matches!(self, Prompt::TurnAhead { .. })
     }
 
     /// True for prompts that are only true while the pose is fresh: movement prompts and

@@ -1288,3 +1288,66 @@ fn calm_guidance_bears_walking_and_announces_the_corner() {
         .collect();
     assert_eq!(turns.len(), 1, "{said:#?}");
 }
+
+/// Calm guidance: a wearer told to walk who stays put is told afresh once; still at the
+/// same place after that, something is in the way — they are told so, asked to stand
+/// still, and the route is planned again from where they stand (no "Go straight" into
+/// the obstacle over and over).
+#[test]
+fn calm_guidance_plans_around_what_blocks_a_wearer_who_does_not_move() {
+    let mut cfg = expert();
+    cfg.guidance.calm = true;
+    let mut sc = Script::new(cfg);
+    sc.ev(Event::Start);
+    sc.pose(3.0, 0.0, 0.0, 0.0);
+    sc.hear("take me to room one oh four");
+    sc.hear("yes");
+    let first = sc.route("room-104", &[(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
+    assert!(
+        first.contains(&"Go straight, about 10 metres.".to_string()),
+        "{first:#?}"
+    );
+    // Walks one metre, then stands still facing along the route (a pillar ahead).
+    let mut said: Vec<String> = Vec::new();
+    let mut t = 0.0;
+    while t < 1.0 {
+        t += 0.2;
+        said.extend(sc.pose(3.0 + t, 0.0, 0.0, t));
+    }
+    let before_plans = sc
+        .actions
+        .iter()
+        .filter(|a| matches!(a, Action::Plan { .. }))
+        .count();
+    while t < 16.0 {
+        t += 0.2;
+        said.extend(sc.pose(4.0, 0.0, 0.0, t));
+    }
+    let blocked = "Something is in the way. Please stand still, I am finding a way around it.";
+    let told_again = said
+        .iter()
+        .position(|w| w.starts_with("Go straight"))
+        .expect("told afresh once first");
+    let at = said
+        .iter()
+        .position(|w| w == blocked)
+        .unwrap_or_else(|| panic!("{said:#?}"));
+    assert!(told_again < at, "{said:#?}");
+    assert_eq!(
+        said.iter().filter(|w| *w == blocked).count(),
+        1,
+        "{said:#?}"
+    );
+    let plans = sc
+        .actions
+        .iter()
+        .filter(|a| matches!(a, Action::Plan { .. }))
+        .count();
+    assert_eq!(plans, before_plans + 1, "a new route is planned");
+    // Until the new route comes, no movement prompt.
+    let after: Vec<&String> = said[at + 1..].iter().collect();
+    assert!(
+        after.iter().all(|w| !w.starts_with("Go straight")),
+        "{after:#?}"
+    );
+}
