@@ -783,7 +783,7 @@ impl Guide {
 
     /// The next real turn of the route (a change of direction above
     /// [`GuidanceConfig::real_turn_rad`] at a waypoint, with the bends just after it:
-    /// see [`CORNER_MERGE_M`]) ahead of `p`, if any.
+    /// bends less than a metre apart make one corner) ahead of `p`, if any.
     pub fn upcoming_turn(&self, p: Point2<f64>) -> Option<UpcomingTurn> {
         let wps = &self.route.waypoints;
         if self.arrived || self.next == 0 || self.next + 1 >= wps.len() {
