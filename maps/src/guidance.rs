@@ -577,7 +577,14 @@ impl Guide {
         // so that a bend a step ahead is taken in the same correction. Near the goal, at
         // the goal.
         let remaining_m = self.remaining_m(position(pose));
-        let aim = self.pursuit_point(along_m, c.bear_return_m.min(remaining_m).max(1.0));
+        // In the last steps, the point a standing wearer is turned to (so that the turn
+        // in place asked for here is the one the standing guide then finishes, instead of
+        // the two disagreeing and "Stop." following "Turn" for ever).
+        let aim = if remaining_m <= FINAL_APPROACH_M {
+            self.aim_point(p_s, prev, target)
+        } else {
+            self.pursuit_point(along_m, c.bear_return_m.min(remaining_m).max(1.0))
+        };
         let wanted = if (aim - p_s).norm() > 0.3 {
             (aim - p_s).y.atan2((aim - p_s).x)
         } else {

@@ -194,6 +194,11 @@ pub struct DialogConfig {
     /// A real turn of the route is announced ("In 3 metres, turn left.") once it is this
     /// near (metres); 0 announces none.
     pub turn_warning_m: f64,
+    /// A wearer being guided whose camera has seen no marker for this long (seconds)
+    /// while standing still is asked to turn slowly on the spot until one is found
+    /// (facing a wall, the turret's sweep alone may never find one). Turning on the spot
+    /// moves the wearer nowhere, so it is allowed without a pose; walking never is.
+    pub search_turn_after_s: f64,
     /// Novices hear at most one landmark per this many seconds.
     pub landmark_min_interval_s: f64,
 }
@@ -216,6 +221,7 @@ impl Default for DialogConfig {
             around_radius_m: 5.0,
             turns: TurnWords::Degrees,
             turn_warning_m: 4.0,
+            search_turn_after_s: 8.0,
             landmark_min_interval_s: 5.0,
         }
     }
@@ -417,6 +423,12 @@ pub struct Dialog {
     pose: Option<PoseEstimate>,
     pose_lost: bool,
     searching: bool,
+    /// When the current search began, and whether the wearer was asked to turn to find
+    /// a marker ([`DialogConfig::search_turn_after_s`]).
+    search_since_s: f64,
+    search_turn_asked: bool,
+    /// The wearer was told that no marker can be found here ([`Prompt::StillLost`]).
+    search_gave_up: bool,
     pending_plan: Option<Vec<String>>,
     guidance: Option<Guidance>,
     spoken_at: Vec<(String, f64)>,
@@ -426,6 +438,9 @@ pub struct Dialog {
     misses: u32,
     /// Guidance is paused ("pause guidance"): no movement prompts until "resume".
     paused: bool,
+    /// Routes planned afresh because something was in the way, since the route was
+    /// asked for or guidance resumed (see [`MAX_BLOCKED_RETRIES`]).
+    blocked_retries: u32,
     /// Speaking rate and volume steps asked for by voice (0 is the configured voice).
     rate_step: i32,
     volume_step: i32,
@@ -447,6 +462,15 @@ fn side_of(angle_rad: f64) -> Side {
 /// A turn of the route is announced ahead only from this far (metres); a nearer one is
 /// told at the corner.
 const MIN_TURN_WARNING_M: f64 = 1.5;
+
+/// A search that lasted this many times [`DialogConfig::search_turn_after_s`] (the
+/// wearer turned on the spot and still no marker) ends in a way out
+/// ([`Prompt::StillLost`]).
+const SEARCH_WAY_OUT_FACTOR: f64 = 3.0;
+
+/// Routes planned afresh around something in the way before guidance stops and says
+/// so ([`Prompt::StillBlocked`]): a new way that leads into it again will not help.
+const MAX_BLOCKED_RETRIES: u32 = 2;
 
 /// A wearer told to walk who moved less than this (metres) in [`STUCK_S`] is standing.
 const STUCK_M: f64 = 0.3;
@@ -496,6 +520,9 @@ impl Dialog {
             pose: None,
             pose_lost: false,
             searching: false,
+            search_since_s: 0.0,
+            search_turn_asked: false,
+            search_gave_up: false,
             pending_plan: None,
             guidance: None,
             spoken_at: Vec::new(),
@@ -503,6 +530,7 @@ impl Dialog {
             last_reask_s: None,
             misses: 0,
             paused: false,
+            blocked_retries: 0,
             rate_step: 0,
             volume_step: 0,
         }
@@ -646,6 +674,25 @@ impl Dialog {
                 self.now_s = self.now_s.max(now_s);
                 if self.needs_pose() && self.fresh_pose().is_none() {
                     self.start_search(&mut out);
+                    if self.guidance.is_some()
+                        && !self.paused
+                        && !self.search_turn_asked
+                        && self.config.search_turn_after_s > 0.0
+                        && self.now_s - self.search_since_s >= self.config.search_turn_after_s
+                    {
+                        self.search_turn_asked = true;
+                        self.emit(Prompt::TurnToFindMarker, &mut out);
+                    } else if self.guidance.is_some()
+                        && self.search_turn_asked
+                        && !self.search_gave_up
+                        && self.now_s - self.search_since_s
+                            >= SEARCH_WAY_OUT_FACTOR * self.config.search_turn_after_s
+                    {
+                        // Turning found nothing: the place has no marker in reach, and
+                        // without a pose the wearer may not be told to move.
+                        self.search_gave_up = true;
+                        self.emit(Prompt::StillLost, &mut out);
+                    }
                 }
             }
         }
@@ -674,6 +721,9 @@ impl Dialog {
             return;
         }
         self.searching = true;
+        self.search_since_s = self.now_s;
+        self.search_turn_asked = false;
+        self.search_gave_up = false;
         if let Some(g) = &mut self.guidance {
             // Whatever the wearer was doing, they are now standing still.
             g.told = None;
@@ -743,6 +793,10 @@ impl Dialog {
         }
         if self.searching {
             self.searching = false;
+            if std::mem::take(&mut self.search_turn_asked) {
+                // They are turning on the spot: stop them first.
+                self.say(Prompt::Stop, Mode::Always, out);
+            }
             self.say(Prompt::MarkerFound, Mode::Always, out);
             out.push(Action::PointTurret(TurretRequest::Track {
                 marker_id: p.marker_id,
@@ -787,6 +841,7 @@ impl Dialog {
         let mut says: Vec<(Prompt, Mode)> = Vec::new();
         let mut plan: Option<Vec<String>> = None;
         let mut arrived: Option<String> = None;
+        let mut give_up = false;
         {
             let Some(g) = self.guidance.as_mut() else {
                 return;
@@ -820,12 +875,19 @@ impl Dialog {
                                 g.told = None;
                                 g.progress = None;
                                 if g.stuck_at.is_some_and(|s| (p - s).norm() < STUCK_M) {
-                                    // Told afresh and still here: a way around it.
                                     g.stuck_at = None;
-                                    g.replanning = true;
                                     g.current = None;
-                                    says.push((Prompt::Blocked, Mode::Always));
-                                    plan = Some(vec![g.destination_id.clone()]);
+                                    if self.blocked_retries < MAX_BLOCKED_RETRIES {
+                                        // Told afresh and still here: a way around it.
+                                        self.blocked_retries += 1;
+                                        g.replanning = true;
+                                        says.push((Prompt::Blocked, Mode::Always));
+                                        plan = Some(vec![g.destination_id.clone()]);
+                                    } else {
+                                        // The new ways lead into it too: stop, and say
+                                        // what the wearer can do.
+                                        give_up = true;
+                                    }
                                 } else {
                                     g.stuck_at = Some(p);
                                 }
@@ -837,12 +899,15 @@ impl Dialog {
                     g.progress = None;
                 }
             }
-            if plan.is_none() {
+            if give_up {
+                g.told = None;
+            } else if plan.is_none() {
                 // The guide corrects a walking wearer walking (bears, corner turns) and
                 // turns a standing one in place.
                 let calm = self.config.guidance.calm;
                 g.guide.set_walking(calm && g.told == Some(Told::Walk));
                 let instruction = g.guide.update_at(&pose.world_from_base, pose.stamp_s);
+                tracing::trace!(t_s = pose.stamp_s, ?instruction, told = ?g.told, next = g.guide.next_index(), "guide");
                 let new_leg = g.guide.next_index() != g.leg_index;
                 g.leg_index = g.guide.next_index();
                 // Calm: how far straight on (to the next real turn); else to the next
@@ -960,6 +1025,9 @@ impl Dialog {
                     },
                 }
             }
+        }
+        if give_up {
+            return self.halt(Prompt::StillBlocked, out);
         }
         if novice && arrived.is_none() && plan.is_none() {
             says.extend(self.landmarks(&pose.world_from_base));
@@ -1147,6 +1215,7 @@ impl Dialog {
     /// Drops guidance, pending plans and the marker search.
     fn reset_activity(&mut self) {
         self.paused = false;
+        self.blocked_retries = 0;
         self.guidance = None;
         self.pending_plan = None;
         self.searching = false;
@@ -1575,6 +1644,7 @@ impl Dialog {
             return self.say(Prompt::NotGuiding, Mode::Always, out);
         }
         self.paused = false;
+        self.blocked_retries = 0;
         if let Some(g) = &mut self.guidance {
             g.told = None;
         }

@@ -454,7 +454,17 @@ impl Phraser {
                 "Something is in the way. Please stand still, I am finding a way around it."
                     .to_string()
             }
+            Prompt::StillBlocked => "I cannot find a way around it. Please stand still and \
+                ask someone nearby for help. Say resume guidance to try again, or cancel to \
+                end the route."
+                .to_string(),
             Prompt::LookingForMarker => "Please stop, I am looking for a marker.".to_string(),
+            Prompt::StillLost => "I cannot find where you are. Please stand still and ask \
+                someone nearby for help, or say cancel to end the route."
+                .to_string(),
+            Prompt::TurnToFindMarker => "I still cannot see a marker. Please turn slowly to \
+                your left, on the spot, until I say stop."
+                .to_string(),
             Prompt::MarkerFound => "Marker found.".to_string(),
             Prompt::Cancelled => "Guidance cancelled.".to_string(),
             Prompt::NotUnderstood => "Sorry, I didn't catch that.".to_string(),

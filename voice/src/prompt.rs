@@ -281,8 +281,19 @@ pub enum Prompt {
     /// "Something is in the way. Please stand still, I am finding a way around it." (a
     /// wearer told to walk who stays put, twice at one place)
     Blocked,
+    /// "I cannot find a way around it. Please stand still and ask someone nearby for
+    /// help. Say resume guidance to try again, or cancel to end the route." (blocked again
+    /// after two new routes; guidance pauses)
+    StillBlocked,
     /// "Please stop, I am looking for a marker."
     LookingForMarker,
+    /// "I still cannot see a marker. Please turn slowly to your left, on the spot, until
+    /// I say stop." (a long search while standing; see `search_turn_after_s`). Not a
+    /// movement prompt: it moves the wearer nowhere, so it may be said without a pose.
+    TurnToFindMarker,
+    /// "I cannot find where you are. Please stand still and ask someone nearby for help,
+    /// or say cancel to end the route." (a search that turning did not end)
+    StillLost,
     /// "Marker found." (followed by the current instruction)
     MarkerFound,
     /// "Guidance cancelled."
@@ -403,6 +414,7 @@ impl Prompt {
             Prompt::Turn { .. }
             | Prompt::GoStraight { .. }
             | Prompt::KeepGoing { .. }
+            | Prompt::TurnToFindMarker
             | Prompt::MarkerFound
             | Prompt::RouteSummary { .. }
             | Prompt::TurnAhead { .. } => Priority::Guidance,
@@ -426,6 +438,7 @@ impl Prompt {
             Prompt::Turn {
                 side: Side::Right, ..
             } => Some(Motion::TurnRight),
+            Prompt::TurnToFindMarker => Some(Motion::TurnLeft),
             Prompt::GoStraight { .. } | Prompt::KeepGoing { .. } => Some(Motion::Walk),
             Prompt::Bear { side, slight } => {
                 let a = if *slight { BEAR_SLIGHT_RAD } else { BEAR_RAD };
@@ -440,6 +453,8 @@ impl Prompt {
             | Prompt::LookingForMarker
             | Prompt::OffRoute
             | Prompt::Blocked
+            | Prompt::StillBlocked
+            | Prompt::StillLost
             | Prompt::Arrived { .. }
             | Prompt::Cancelled
             | Prompt::Paused
@@ -473,16 +488,17 @@ impl Prompt {
     /// True for prompts that make the wearer move (turn or walk). These are never
     /// issued from a stale or lost pose.
     pub fn is_movement(&self) -> bool {
-        matches!(
-            self.motion(),
-            Some(
-                Motion::TurnLeft
-                    | Motion::TurnRight
-                    | Motion::Walk
-                    | Motion::Veer { .. }
-                    | Motion::TurnBy { .. }
+        !matches!(self, Prompt::TurnToFindMarker)
+            && matches!(
+                self.motion(),
+                Some(
+                    Motion::TurnLeft
+                        | Motion::TurnRight
+                        | Motion::Walk
+                        | Motion::Veer { .. }
+                        | Motion::TurnBy { .. }
+                )
             )
-        )
     }
 
     /// True for instructions (turn, go straight, keep going) and turn warnings ("In 4

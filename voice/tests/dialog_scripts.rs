@@ -1351,3 +1351,106 @@ fn calm_guidance_plans_around_what_blocks_a_wearer_who_does_not_move() {
         "{after:#?}"
     );
 }
+
+/// A long search while guiding: after `search_turn_after_s` without a marker the wearer
+/// is asked to turn on the spot (allowed without a pose: it moves them nowhere; no
+/// movement prompt is said); when a marker is found they are stopped first; a search
+/// that turning does not end gives a way out instead of silence.
+#[test]
+fn a_long_search_asks_to_turn_on_the_spot_then_gives_a_way_out() {
+    let turn = "I still cannot see a marker. Please turn slowly to your left, on the spot, until I say stop.";
+    let lost = "I cannot find where you are. Please stand still and ask someone nearby for help, or say cancel to end the route.";
+    let guided = |sc: &mut Script| {
+        sc.ev(Event::Start);
+        sc.pose(3.0, 0.0, 0.0, 0.0);
+        sc.hear("take me to room one oh four");
+        sc.hear("yes");
+        sc.route("room-104", &[(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
+    };
+    // Found while turning: "Stop." before anything else.
+    let mut sc = Script::new(expert());
+    guided(&mut sc);
+    let mut said = sc.ev(Event::PoseLost);
+    assert!(said.contains(&"Please stop, I am looking for a marker.".to_string()));
+    let mut t = 0.0;
+    while t < 9.0 {
+        t += 0.5;
+        said.extend(sc.tick(t));
+    }
+    assert_eq!(said.iter().filter(|w| *w == turn).count(), 1, "{said:#?}");
+    assert!(
+        !said.iter().any(|w| w.starts_with("Go straight")),
+        "{said:#?}"
+    );
+    let found = sc.pose(3.0, 0.0, 0.0, t);
+    assert_eq!(
+        found.first().map(String::as_str),
+        Some("Stop."),
+        "{found:#?}"
+    );
+    assert!(found.contains(&"Marker found.".to_string()), "{found:#?}");
+    // Never found: the way out, once.
+    let mut sc = Script::new(expert());
+    guided(&mut sc);
+    let mut said = sc.ev(Event::PoseLost);
+    let mut t = 0.0;
+    while t < 40.0 {
+        t += 0.5;
+        said.extend(sc.tick(t));
+    }
+    let at_turn = said.iter().position(|w| w == turn).expect("asked to turn");
+    let at_lost = said
+        .iter()
+        .position(|w| w == lost)
+        .unwrap_or_else(|| panic!("{said:#?}"));
+    assert!(at_turn < at_lost);
+    assert_eq!(said.iter().filter(|w| *w == lost).count(), 1, "{said:#?}");
+}
+
+/// Calm guidance: blocked again after two new routes, guidance pauses and says what the
+/// wearer can do, instead of planning the same way over and over.
+#[test]
+fn calm_guidance_stops_retrying_a_blocked_way_and_says_what_to_do() {
+    let mut cfg = expert();
+    cfg.guidance.calm = true;
+    let mut sc = Script::new(cfg);
+    sc.ev(Event::Start);
+    sc.pose(3.0, 0.0, 0.0, 0.0);
+    sc.hear("take me to room one oh four");
+    sc.hear("yes");
+    let route = [(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)];
+    sc.route("room-104", &route);
+    let blocked = "Something is in the way. Please stand still, I am finding a way around it.";
+    let gave_up = "I cannot find a way around it. Please stand still and ask someone nearby for help. Say resume guidance to try again, or cancel to end the route.";
+    let mut said: Vec<String> = Vec::new();
+    let mut t = 0.0;
+    while t < 1.0 {
+        t += 0.2;
+        said.extend(sc.pose(3.0 + t, 0.0, 0.0, t));
+    }
+    // Stands still; every new route leads the same way.
+    while t < 60.0 {
+        t += 0.2;
+        let words = sc.pose(4.0, 0.0, 0.0, t);
+        if words.iter().any(|w| w == blocked) {
+            sc.route("room-104", &[(4.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
+        }
+        said.extend(words);
+    }
+    assert_eq!(
+        said.iter().filter(|w| *w == blocked).count(),
+        2,
+        "{said:#?}"
+    );
+    let at = said
+        .iter()
+        .position(|w| w == gave_up)
+        .unwrap_or_else(|| panic!("{said:#?}"));
+    assert!(
+        said[at + 1..].iter().all(|w| !w.starts_with("Go straight")),
+        "paused: {said:#?}"
+    );
+    // "Resume guidance" tries again.
+    let resumed = sc.hear("resume guidance");
+    assert!(!resumed.is_empty(), "{resumed:#?}");
+}
