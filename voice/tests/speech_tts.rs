@@ -16,7 +16,9 @@ use std::time::{Duration, Instant};
 
 use waymark_voice::audio::wav;
 use waymark_voice::speech::tts::TtsSpeaker;
-use waymark_voice::speech::{AudioOutput, SpeakError, Speaker, SpeakerConfig, VoiceSettings};
+use waymark_voice::speech::{
+    AudioOutput, SpeakError, Speaker, SpeakerConfig, VoiceAdjust, VoiceSettings,
+};
 
 const CHILD_ENV: &str = "WAYMARK_TTS_CHILD";
 const PROMPTS: [&str; 3] = [
@@ -157,6 +159,16 @@ impl Drop for Daemon {
 /// Killed after 60 s, so a hanging speaker fails the test instead of blocking it.
 #[allow(clippy::unwrap_used)] // a test helper
 fn run_child(mode: &str, address: Option<&str>) -> String {
+    run_child_with(mode, address, None)
+}
+
+/// [`run_child`] on a daemon, with one more environment variable for the child.
+fn run_child_env(mode: &str, address: &str, env: Option<(&str, &str)>) -> String {
+    run_child_with(mode, Some(address), env)
+}
+
+#[allow(clippy::unwrap_used)] // a test helper
+fn run_child_with(mode: &str, address: Option<&str>, env: Option<(&str, &str)>) -> String {
     let mut cmd = Command::new(std::env::current_exe().unwrap());
     cmd.args(["--exact", "child", "--nocapture", "--test-threads=1"])
         .env(CHILD_ENV, mode)
@@ -166,6 +178,9 @@ fn run_child(mode: &str, address: Option<&str>) -> String {
         Some(a) => cmd.env("SPEECHD_ADDRESS", a),
         None => cmd.env_remove("SPEECHD_ADDRESS"),
     };
+    if let Some((key, value)) = env {
+        cmd.env(key, value);
+    }
     let mut child = cmd.spawn().unwrap();
     let start = Instant::now();
     let status = loop {
@@ -288,6 +303,18 @@ fn child() {
                 other => println!("RESULT THEN {other:?}"),
             }
         }
+        "voice" => {
+            // The same prompt at the configured voice, or as "quieter, slower" asks.
+            let mut s = TtsSpeaker::new(&VoiceSettings::default()).unwrap();
+            if std::env::var("WAYMARK_TTS_QUIET").is_ok() {
+                s.adjust(VoiceAdjust {
+                    rate: 0.6,
+                    volume: 0.5,
+                });
+            }
+            s.speak(PROMPTS[2]).unwrap();
+            println!("RESULT SAID {}", wait_silent(&mut s));
+        }
         "conformance" => {
             let mut s = tts.open(&out).unwrap();
             waymark_voice::speech::conformance::speaker_conformance(
@@ -358,6 +385,29 @@ fn speaks_through_a_private_headless_daemon() {
         "captured audio is silent: rms {}",
         audio.rms()
     );
+}
+
+/// "Quieter" and "slower" reach speech-dispatcher: the same prompt, captured from two
+/// private daemons, is quieter and longer after `adjust`.
+#[test]
+fn quieter_and_slower_reach_the_daemon() {
+    let mut measured = Vec::new();
+    for quiet in [false, true] {
+        let daemon = Daemon::start();
+        let out = run_child_env(
+            "voice",
+            &daemon.address(),
+            quiet.then_some(("WAYMARK_TTS_QUIET", "1")),
+        );
+        assert_eq!(results(&out, "SAID"), ["true"], "{out}\n{}", daemon.log());
+        let audio = wav::read_raw_s16le(&daemon.capture(), 22_050).unwrap();
+        measured.push((audio.duration_s(), audio.rms()));
+    }
+    let ((normal_s, normal_rms), (quiet_s, quiet_rms)) = (measured[0], measured[1]);
+    println!("normal {normal_s:.2} s rms {normal_rms:.4}; quiet {quiet_s:.2} s rms {quiet_rms:.4}");
+    assert!(normal_rms > 0.01, "silent: {normal_rms}");
+    assert!(quiet_rms < 0.8 * normal_rms, "{quiet_rms} vs {normal_rms}");
+    assert!(quiet_s > 1.2 * normal_s, "{quiet_s} s vs {normal_s} s");
 }
 
 /// The daemon that libspeechd autospawns on a headless machine: audio through a sound

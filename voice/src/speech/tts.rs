@@ -30,7 +30,7 @@ use std::time::{Duration, Instant};
 use tts::{Tts, UtteranceId};
 
 use super::text::estimate_duration_s;
-use super::{SpeakError, Speaker, VoiceSettings};
+use super::{SpeakError, Speaker, VoiceAdjust, VoiceSettings};
 
 /// How long to wait for the connection, voice list and settings (the daemon starts its
 /// espeak-ng module on the first connection, which takes seconds on a loaded machine).
@@ -77,6 +77,20 @@ fn onto(v: f32, (min, normal, max): (f32, f32, f32)) -> f32 {
 enum Request {
     Speak(String, Sender<Result<UtteranceId, SpeakError>>),
     Stop(Sender<Result<(), SpeakError>>),
+    /// speech-dispatcher's rate and volume, each in −100…100.
+    Voice {
+        rate: f32,
+        volume: f32,
+        reply: Sender<Result<(), SpeakError>>,
+    },
+}
+
+/// speech-dispatcher's volume (−100…100, where 100 is its normal and loudest) for the
+/// wearer's volume factor: 1 is normal; quieter goes down linearly (0.5 is 0, the middle
+/// of the range); louder than normal cannot be had from the daemon and stays at 100 (a
+/// rig that needs it turns up its mixer).
+pub fn speechd_volume(factor: f32) -> f32 {
+    (100.0 - 200.0 * (1.0 - factor)).clamp(-100.0, 100.0)
 }
 
 /// What the callbacks and the caller share.
@@ -112,6 +126,8 @@ pub struct TtsSpeaker {
     requests: Option<Sender<Request>>,
     state: Arc<Mutex<State>>,
     exited: Receiver<()>,
+    /// The configured rate; the wearer's changes are factors on it.
+    base_rate_wpm: u32,
     rate_wpm: u32,
     /// Why the daemon is unusable, once we know.
     broken: Option<String>,
@@ -195,6 +211,7 @@ impl TtsSpeaker {
             requests: Some(req_tx),
             state,
             exited: exit_rx,
+            base_rate_wpm: cfg.clamped_rate_wpm(),
             rate_wpm: cfg.clamped_rate_wpm(),
             broken: None,
         })
@@ -339,6 +356,23 @@ fn serve(tts: &mut Tts, requests: &Receiver<Request>) {
             Request::Stop(reply) => {
                 let _ = reply.send(tts.stop().map(|_| ()).map_err(speak_failed("cannot stop")));
             }
+            Request::Voice {
+                rate,
+                volume,
+                reply,
+            } => {
+                let rate = onto(rate, (tts.min_rate(), tts.normal_rate(), tts.max_rate()));
+                let rated = tts
+                    .set_rate(rate)
+                    .map(|_| ())
+                    .map_err(speak_failed("cannot set the rate"));
+                let r = rated.and_then(|()| {
+                    tts.set_volume(volume)
+                        .map(|_| ())
+                        .map_err(speak_failed("cannot set the volume"))
+                });
+                let _ = reply.send(r);
+            }
         }
     }
 }
@@ -395,6 +429,26 @@ impl Speaker for TtsSpeaker {
         lock(&self.state).current = None;
         self.request(Request::Stop)
     }
+
+    /// "Speak faster", "quieter" …: the daemon's rate and volume for the next utterance
+    /// (see [`speechd_rate`], [`speechd_volume`]); speaking times are estimated at the new
+    /// rate. A daemon that refuses is logged; the voice stays as it was.
+    fn adjust(&mut self, voice: VoiceAdjust) {
+        let wpm = (self.base_rate_wpm as f32 * voice.rate).round() as u32;
+        let wpm = wpm.clamp(super::MIN_RATE_WPM, super::MAX_RATE_WPM);
+        let (rate, volume) = (speechd_rate(wpm), speechd_volume(voice.volume));
+        match self.request(|reply| Request::Voice {
+            rate,
+            volume,
+            reply,
+        }) {
+            Ok(()) => {
+                self.rate_wpm = wpm;
+                tracing::debug!(wpm, volume, "speech-dispatcher voice adjusted");
+            }
+            Err(e) => tracing::warn!("cannot change the voice: {e}"),
+        }
+    }
 }
 
 impl Drop for TtsSpeaker {
@@ -410,6 +464,14 @@ impl Drop for TtsSpeaker {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn volumes_map_onto_the_daemon_range() {
+        assert_eq!(speechd_volume(1.0), 100.0);
+        assert_eq!(speechd_volume(0.5), 0.0);
+        assert_eq!(speechd_volume(0.0), -100.0);
+        assert_eq!(speechd_volume(1.5), 100.0);
+    }
 
     #[test]
     fn rates_map_onto_the_module_range() {
