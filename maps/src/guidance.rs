@@ -600,7 +600,13 @@ impl Guide {
         if ahead_m > 0.0 && abeam_m < c.arrival_radius_m - 0.05 && ahead_m <= FINAL_APPROACH_M {
             return straight;
         }
-        if setting_off && correction.abs() <= c.real_turn_rad {
+        if setting_off && correction.abs() > c.real_turn_rad {
+            // The standing guide has just turned the wearer onto its own aim: the first
+            // steps follow it (on a short route planned afresh the two aims can differ,
+            // and a turn in place here would follow its "Stop." for ever).
+            return straight;
+        }
+        if setting_off {
             let (predicted_m, _, free_m) = self.predicted_offset(
                 p_s + nalgebra::Vector2::new(h_s.cos(), h_s.sin()) * c.bear_horizon_m,
                 along_m,
