@@ -202,8 +202,8 @@ fn a_bundle_saved_in_the_map_store_is_walked_by_name() {
 /// NOT met; three of the nine are forced by the script: the first "Go straight", the
 /// one the wearer asks to repeat, and the one after the marker blackout; a tenth of a
 /// second before arrival a "Turn slowly right." is cut off by it), no "Stop.", arrival
-/// prompt at 44.3 s. Over 60 other seeds (41–100, `scripts/guidance-seeds.py`) the mean is
-/// 3.5 per 10 m. The test holds what is reached, with a margin of 0.3 per 10 m and 5 s on
+/// prompt at 44.3 s. Over 60 other seeds (221–280, `scripts/guidance-seeds.py`) the mean is
+/// 3.6 per 10 m. The test holds what is reached, with a margin of 0.3 per 10 m and 5 s on
 /// arrival for small changes elsewhere.
 #[test]
 fn calm_guidance_meets_its_goals_on_the_demo_walk() {
