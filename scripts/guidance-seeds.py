@@ -14,7 +14,8 @@ Needs the two bundles in plan-willow/ and plan-wh8/ of the current folder (the R
 `waymark plan` commands) and the binary in $WAYMARK_BIN (default
 $CARGO_TARGET_DIR/release/waymark, else ~/.cache/waymark-target/release/waymark).
 An empty CONFIG file is the guidance before calm guidance; `[guidance]\\ncalm = true` is
-calm guidance. Calm guidance was tuned on seeds 1-40; the README reports seeds 41-100.
+calm guidance. Calm guidance was tuned on seeds 1-40 (and 41-220 were looked into);
+the README reports seeds 221-280.
 """
 import os
 import re
