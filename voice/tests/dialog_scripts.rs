@@ -99,6 +99,21 @@ fn expert() -> DialogConfig {
     }
 }
 
+/// A dialog guiding to room 104 along (3, 0) → (13, 0) → (13, 8), the wearer at the start
+/// facing east; `calm` switches calm guidance on. Returns the script and what the route
+/// made it say.
+fn guiding_to_room_104(calm: bool) -> (Script, Vec<String>) {
+    let mut cfg = expert();
+    cfg.guidance.calm = calm;
+    let mut sc = Script::new(cfg);
+    sc.ev(Event::Start);
+    sc.pose(3.0, 0.0, 0.0, 0.0);
+    sc.hear("take me to room one oh four");
+    sc.hear("yes");
+    let first = sc.route("room-104", &[(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
+    (sc, first)
+}
+
 /// A dialog plus a trace of everything it did, in words.
 struct Script {
     dialog: Dialog,
@@ -1236,14 +1251,7 @@ mod safety {
 /// and said once, as a turn taken walking.
 #[test]
 fn calm_guidance_bears_walking_and_announces_the_corner() {
-    let mut cfg = expert();
-    cfg.guidance.calm = true;
-    let mut sc = Script::new(cfg);
-    sc.ev(Event::Start);
-    sc.pose(3.0, 0.0, 0.0, 0.0);
-    sc.hear("take me to room one oh four");
-    sc.hear("yes");
-    let first = sc.route("room-104", &[(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
+    let (mut sc, first) = guiding_to_room_104(true);
     assert!(
         first.contains(&"Go straight, about 10 metres.".to_string()),
         "{first:#?}"
@@ -1295,14 +1303,7 @@ fn calm_guidance_bears_walking_and_announces_the_corner() {
 /// the obstacle over and over).
 #[test]
 fn calm_guidance_plans_around_what_blocks_a_wearer_who_does_not_move() {
-    let mut cfg = expert();
-    cfg.guidance.calm = true;
-    let mut sc = Script::new(cfg);
-    sc.ev(Event::Start);
-    sc.pose(3.0, 0.0, 0.0, 0.0);
-    sc.hear("take me to room one oh four");
-    sc.hear("yes");
-    let first = sc.route("room-104", &[(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
+    let (mut sc, first) = guiding_to_room_104(true);
     assert!(
         first.contains(&"Go straight, about 10 metres.".to_string()),
         "{first:#?}"
@@ -1360,16 +1361,8 @@ fn calm_guidance_plans_around_what_blocks_a_wearer_who_does_not_move() {
 fn a_long_search_asks_to_turn_on_the_spot_then_gives_a_way_out() {
     let turn = "I still cannot see a marker. Please turn slowly to your left, on the spot, until I say stop.";
     let lost = "I cannot find where you are. Please stand still and ask someone nearby for help, or say cancel to end the route.";
-    let guided = |sc: &mut Script| {
-        sc.ev(Event::Start);
-        sc.pose(3.0, 0.0, 0.0, 0.0);
-        sc.hear("take me to room one oh four");
-        sc.hear("yes");
-        sc.route("room-104", &[(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)]);
-    };
     // Found while turning: "Stop." before anything else.
-    let mut sc = Script::new(expert());
-    guided(&mut sc);
+    let (mut sc, _) = guiding_to_room_104(false);
     let mut said = sc.ev(Event::PoseLost);
     assert!(said.contains(&"Please stop, I am looking for a marker.".to_string()));
     let mut t = 0.0;
@@ -1390,8 +1383,7 @@ fn a_long_search_asks_to_turn_on_the_spot_then_gives_a_way_out() {
     );
     assert!(found.contains(&"Marker found.".to_string()), "{found:#?}");
     // Never found: the way out, once.
-    let mut sc = Script::new(expert());
-    guided(&mut sc);
+    let (mut sc, _) = guiding_to_room_104(false);
     let mut said = sc.ev(Event::PoseLost);
     let mut t = 0.0;
     while t < 40.0 {
@@ -1411,15 +1403,7 @@ fn a_long_search_asks_to_turn_on_the_spot_then_gives_a_way_out() {
 /// wearer can do, instead of planning the same way over and over.
 #[test]
 fn calm_guidance_stops_retrying_a_blocked_way_and_says_what_to_do() {
-    let mut cfg = expert();
-    cfg.guidance.calm = true;
-    let mut sc = Script::new(cfg);
-    sc.ev(Event::Start);
-    sc.pose(3.0, 0.0, 0.0, 0.0);
-    sc.hear("take me to room one oh four");
-    sc.hear("yes");
-    let route = [(3.0, 0.0), (13.0, 0.0), (13.0, 8.0)];
-    sc.route("room-104", &route);
+    let (mut sc, _) = guiding_to_room_104(true);
     let blocked = "Something is in the way. Please stand still, I am finding a way around it.";
     let gave_up = "I cannot find a way around it. Please stand still and ask someone nearby for help. Say resume guidance to try again, or cancel to end the route.";
     let mut said: Vec<String> = Vec::new();
