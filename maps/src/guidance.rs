@@ -249,8 +249,8 @@ const SMOOTH_TAU_S: f64 = 0.4;
 /// after turning at least half the way, or it never started, or it took too long.
 #[derive(Clone, Copy, Debug)]
 struct TurnHold {
-    /// The segment being walked when the turn was asked for: reaching the next waypoint
-    /// ends the hold (its corner is not to be missed).
+    /// The segment being walked when the turn was asked for: reaching a corner beyond it
+    /// ends the hold (that corner's turn is not to be missed).
     segment: usize,
     smooth_t_s: f64,
     smooth_heading_rad: f64,
@@ -606,15 +606,13 @@ impl Guide {
             // and a turn in place here would follow its "Stop." for ever).
             return straight;
         }
-        if setting_off {
-            let (predicted_m, _, free_m) = self.predicted_offset(
-                p_s + nalgebra::Vector2::new(h_s.cos(), h_s.sin()) * c.bear_horizon_m,
-                along_m,
-                remaining_m,
-            );
-            if predicted_m.abs() <= free_m || correction.abs() < MIN_BEAR_RAD {
-                return straight;
-            }
+        // Where the wearer will be a few steps ahead, against the part of the route
+        // nearest to it (this segment, or one beyond a small bend), and the free space on
+        // that side there.
+        let ahead = p_s + nalgebra::Vector2::new(h_s.cos(), h_s.sin()) * c.bear_horizon_m;
+        let (predicted_m, allowance_m, free_m) = self.predicted_offset(ahead, along_m, remaining_m);
+        if setting_off && (predicted_m.abs() <= free_m || correction.abs() < MIN_BEAR_RAD) {
+            return straight;
         }
         let narrow = self
             .route
@@ -635,11 +633,6 @@ impl Guide {
                 angle_rad: correction,
             };
         }
-        // Where the wearer will be a few steps ahead, against the part of the route
-        // nearest to it (this segment, or one beyond a small bend), and the free space on
-        // that side there.
-        let ahead = p_s + nalgebra::Vector2::new(h_s.cos(), h_s.sin()) * c.bear_horizon_m;
-        let (predicted_m, allowance_m, free_m) = self.predicted_offset(ahead, along_m, remaining_m);
         let (now_off_m, now_allowance_m, _) = self.predicted_offset(p_s, along_m, remaining_m);
         // Already out of the band, or heading for the wall within a few steps:
         // corrections may come twice as often (not more: a bear takes the wearer a moment

@@ -674,25 +674,7 @@ impl Dialog {
                 self.now_s = self.now_s.max(now_s);
                 if self.needs_pose() && self.fresh_pose().is_none() {
                     self.start_search(&mut out);
-                    if self.guidance.is_some()
-                        && !self.paused
-                        && !self.search_turn_asked
-                        && self.config.search_turn_after_s > 0.0
-                        && self.now_s - self.search_since_s >= self.config.search_turn_after_s
-                    {
-                        self.search_turn_asked = true;
-                        self.emit(Prompt::TurnToFindMarker, &mut out);
-                    } else if self.guidance.is_some()
-                        && self.search_turn_asked
-                        && !self.search_gave_up
-                        && self.now_s - self.search_since_s
-                            >= SEARCH_WAY_OUT_FACTOR * self.config.search_turn_after_s
-                    {
-                        // Turning found nothing: the place has no marker in reach, and
-                        // without a pose the wearer may not be told to move.
-                        self.search_gave_up = true;
-                        self.emit(Prompt::StillLost, &mut out);
-                    }
+                    self.search_longer(&mut out);
                 }
             }
         }
@@ -730,6 +712,29 @@ impl Dialog {
         }
         self.emit(Prompt::LookingForMarker, out);
         out.push(Action::PointTurret(TurretRequest::Sweep));
+    }
+
+    /// A search that goes on while guiding: after `search_turn_after_s` the wearer is
+    /// asked to turn on the spot, after [`SEARCH_WAY_OUT_FACTOR`] times as long they are
+    /// told what they can do (each once per search).
+    fn search_longer(&mut self, out: &mut Vec<Action>) {
+        let after_s = self.config.search_turn_after_s;
+        if self.guidance.is_none() || after_s <= 0.0 {
+            return;
+        }
+        let searched_s = self.now_s - self.search_since_s;
+        if !self.search_turn_asked && !self.paused && searched_s >= after_s {
+            self.search_turn_asked = true;
+            self.emit(Prompt::TurnToFindMarker, out);
+        } else if self.search_turn_asked
+            && !self.search_gave_up
+            && searched_s >= SEARCH_WAY_OUT_FACTOR * after_s
+        {
+            // Turning found nothing: the place has no marker in reach, and without a
+            // pose the wearer may not be told to move.
+            self.search_gave_up = true;
+            self.emit(Prompt::StillLost, out);
+        }
     }
 
     /// The single place where prompts are produced. Movement prompts are refused
@@ -907,7 +912,13 @@ impl Dialog {
                 let calm = self.config.guidance.calm;
                 g.guide.set_walking(calm && g.told == Some(Told::Walk));
                 let instruction = g.guide.update_at(&pose.world_from_base, pose.stamp_s);
-                tracing::trace!(t_s = pose.stamp_s, ?instruction, told = ?g.told, next = g.guide.next_index(), "guide");
+                tracing::trace!(
+                    t_s = pose.stamp_s,
+                    ?instruction,
+                    told = ?g.told,
+                    next = g.guide.next_index(),
+                    "guide"
+                );
                 let new_leg = g.guide.next_index() != g.leg_index;
                 g.leg_index = g.guide.next_index();
                 // Calm: how far straight on (to the next real turn); else to the next

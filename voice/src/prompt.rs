@@ -486,7 +486,9 @@ impl Prompt {
     }
 
     /// True for prompts that make the wearer move (turn or walk). These are never
-    /// issued from a stale or lost pose.
+    /// issued from a stale or lost pose. Turning on the spot to find a marker
+    /// ([`Prompt::TurnToFindMarker`]) is not one: it moves the wearer nowhere, and it is
+    /// said only when there is no pose.
     pub fn is_movement(&self) -> bool {
         !matches!(self, Prompt::TurnToFindMarker)
             && matches!(
