@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Unpacks libvosk.so (Vosk 0.3.45, from the PyPI wheel) into DIR, for the `vosk` feature:
-#   scripts/fetch-vosk.sh DIR && export VOSK_LIB_DIR=DIR
-# Idempotent: does nothing when DIR/libvosk.so is already there.
+#   scripts/fetch-vosk.sh [DIR] && export VOSK_LIB_DIR=DIR
+# DIR defaults to ~/.cache/waymark-vosk/0.3.45, where the build scripts look when
+# VOSK_LIB_DIR is unset. Idempotent: does nothing when DIR/libvosk.so is already there.
 set -euo pipefail
-dir="${1:?usage: scripts/fetch-vosk.sh DIR}"
+dir="${1:-$HOME/.cache/waymark-vosk/0.3.45}"
 version=0.3.45
 if [[ -s "$dir/libvosk.so" && -f "$dir/.vosk-$version" ]]; then
   exit 0

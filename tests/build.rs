@@ -3,18 +3,35 @@
 //! `waymark-voice/build.rs` links libvosk.so from `VOSK_LIB_DIR` (see
 //! `scripts/fetch-vosk.sh`), but `rustc-link-arg` applies only to the package that emits
 //! it, so each package with binaries that may link vosk repeats the search path and the
-//! rpath here. Decision: act whenever `VOSK_LIB_DIR` is set, whatever the features
+//! rpath here. Decision: act whenever libvosk's directory is known (`VOSK_LIB_DIR`, else the
+//! default cache when it holds the library), whatever the features
 //! (an unused rpath is harmless, and this package's `vosk` feature may only forward to
 //! `waymark-voice/vosk`); do nothing otherwise. A vosk build without `VOSK_LIB_DIR` is
 //! stopped by `waymark-voice/build.rs` with the fix to apply.
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    println!("cargo:rerun-if-env-changed=VOSK_LIB_DIR");
-    if let Ok(dir) = std::env::var("VOSK_LIB_DIR")
-        && !dir.is_empty()
-    {
+    if let Some(dir) = vosk_lib_dir() {
         println!("cargo:rustc-link-search=native={dir}");
         println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
+    }
+}
+
+/// libvosk.so's directory: `VOSK_LIB_DIR`, else the cache `scripts/test.sh` fills
+/// (`~/.cache/waymark-vosk/0.3.45`) when it holds the library, so that a plain `cargo
+/// build --features full` works after the README's test command has run.
+fn vosk_lib_dir() -> Option<String> {
+    println!("cargo:rerun-if-env-changed=VOSK_LIB_DIR");
+    println!("cargo:rerun-if-env-changed=HOME");
+    match std::env::var("VOSK_LIB_DIR") {
+        Ok(dir) if !dir.is_empty() => Some(dir),
+        _ => {
+            let home = std::env::var("HOME").ok()?;
+            let dir = format!("{home}/.cache/waymark-vosk/0.3.45");
+            std::path::Path::new(&dir)
+                .join("libvosk.so")
+                .exists()
+                .then_some(dir)
+        }
     }
 }

@@ -3,7 +3,8 @@
 //! - `pocketsphinx`: Debian's libpocketsphinx 0.8 and libsphinxbase, found with
 //!   `pkg-config pocketsphinx` (falls back to the plain library names).
 //! - `vosk`: libvosk.so is not packaged; `scripts/fetch-vosk.sh DIR` unpacks it from the
-//!   PyPI wheel and `VOSK_LIB_DIR=DIR` tells this script where it is. The directory goes
+//!   PyPI wheel and `VOSK_LIB_DIR=DIR` tells this script where it is (unset: the
+//!   default cache `~/.cache/waymark-vosk/0.3.45`, when it holds the library). The directory goes
 //!   on the link search path and, as an rpath, into this package's binaries (tests,
 //!   benches). `rustc-link-arg` does not reach dependent packages, so `app/build.rs` and
 //!   `tests/build.rs` add the rpath for their own binaries.
@@ -13,19 +14,19 @@ use std::process::Command;
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    println!("cargo:rerun-if-env-changed=VOSK_LIB_DIR");
     if env::var_os("CARGO_FEATURE_POCKETSPHINX").is_some() {
         link_pocketsphinx();
     }
     if env::var_os("CARGO_FEATURE_VOSK").is_some() {
-        match env::var("VOSK_LIB_DIR") {
-            Ok(dir) if !dir.is_empty() => {
+        match vosk_lib_dir() {
+            Some(dir) => {
                 println!("cargo:rustc-link-search=native={dir}");
                 println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
             }
-            _ => {
+            None => {
                 eprintln!(
-                    "error: the `vosk` feature needs libvosk.so: run `scripts/fetch-vosk.sh DIR` \
+                    "error: the `vosk` feature needs libvosk.so: run `scripts/fetch-vosk.sh` \
+                     (it fills ~/.cache/waymark-vosk/0.3.45), or `scripts/fetch-vosk.sh DIR` \
                      and set VOSK_LIB_DIR=DIR"
                 );
                 std::process::exit(1);
@@ -47,6 +48,25 @@ fn link_pocketsphinx() {
             println!("cargo:rustc-link-lib={lib}");
         } else if let Some(dir) = flag.strip_prefix("-L") {
             println!("cargo:rustc-link-search=native={dir}");
+        }
+    }
+}
+
+/// libvosk.so's directory: `VOSK_LIB_DIR`, else the cache `scripts/test.sh` fills
+/// (`~/.cache/waymark-vosk/0.3.45`) when it holds the library, so that a plain `cargo
+/// build --features full` works after the README's test command has run.
+fn vosk_lib_dir() -> Option<String> {
+    println!("cargo:rerun-if-env-changed=VOSK_LIB_DIR");
+    println!("cargo:rerun-if-env-changed=HOME");
+    match std::env::var("VOSK_LIB_DIR") {
+        Ok(dir) if !dir.is_empty() => Some(dir),
+        _ => {
+            let home = std::env::var("HOME").ok()?;
+            let dir = format!("{home}/.cache/waymark-vosk/0.3.45");
+            std::path::Path::new(&dir)
+                .join("libvosk.so")
+                .exists()
+                .then_some(dir)
         }
     }
 }

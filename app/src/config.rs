@@ -360,6 +360,31 @@ pub fn now_rfc3339() -> String {
 mod tests {
     use super::*;
 
+    /// The rig's configuration (installed as /etc/waymark/waymark.toml) and the
+    /// hardware-in-the-loop simulation's parse, pick the rig's backends, and the rig-sim
+    /// is paced to real time on a simulated world.
+    #[test]
+    fn the_packaged_configurations_parse_and_pick_the_rigs_backends() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let read = |path: &str| {
+            let text = std::fs::read_to_string(root.join(path)).unwrap();
+            Config::parse(&text).unwrap_or_else(|e| panic!("{path}: {e:#}"))
+        };
+        let rig = read("packaging/etc/waymark.toml");
+        assert_eq!(rig.localizer.backend(), "aruco");
+        assert!(!rig.localizer.simulated_world());
+        assert!(rig.localizer.on_wall_clock());
+        assert_eq!(rig.voice.audio.input.as_deref(), Some("waymark_mic"));
+        let sim = read("packaging/rig-sim.toml");
+        assert!(sim.localizer.simulated_world());
+        assert!(sim.localizer.on_wall_clock());
+        assert_eq!(
+            sim.localizer.describe(),
+            "aruco (camera sim 1920×1080, turret serial, emulated firmware on a \
+             pseudo-terminal, 15 Hz)"
+        );
+    }
+
     #[test]
     fn empty_file_gives_defaults_and_degrees_convert() {
         let cfg = Config::parse("").unwrap();

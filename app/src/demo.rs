@@ -186,15 +186,24 @@ pub fn report(walk: &Walk, interactive: bool) -> std::io::Result<()> {
 pub fn write_walk(out: &Path, picture: &str, walk: &Walk) -> anyhow::Result<()> {
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create output folder {}", out.display()))?;
-    let transcript: String = walk
-        .journey
-        .entries
-        .iter()
-        .map(|e| format!("{e}\n"))
-        .collect();
+    let mut transcript = format!("localizer: {}\n", walk.localizer);
+    transcript.extend(walk.journey.entries.iter().map(|e| format!("{e}\n")));
+    transcript.push_str(&format!("{}\n", counts_line(&walk.journey)));
     write_atomic(&out.join("transcript.txt"), transcript.as_bytes())?;
     write_atomic(&out.join("track.csv"), track_csv(&walk.journey).as_bytes())?;
     write_atomic(&out.join(picture), &picture_png(walk)?)
+}
+
+/// What the localizer counted, in one line for the transcript and the console.
+pub fn counts_line(j: &waymark_pipeline::drive::Journey) -> String {
+    let c = &j.localizer;
+    if c.frames == 0 {
+        return "localizer: no camera frames (simulated poses)".to_owned();
+    }
+    format!(
+        "localizer: {} camera frames, {} poses from the detector, {} hand-overs, {} re-acquisitions, {} stalled grabs, {} device faults ({} recovered)",
+        c.frames, c.poses, c.handovers, c.reacquisitions, c.stalls, c.faults, c.recoveries
+    )
 }
 
 /// The walker's true track, one pose per line: time (s), x and y (m, map frame),

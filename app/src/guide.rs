@@ -78,6 +78,10 @@ pub struct GuideArgs {
     /// Seed of the walker's and the localizer's noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Set (by the binary's SIGINT/SIGTERM handler) to end the run: the prompt is cut,
+    /// the turret parked, and the command returns normally.
+    #[arg(skip)]
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for GuideArgs {
@@ -90,6 +94,7 @@ impl Default for GuideArgs {
             blackout: "none".to_string(),
             max_time_s: 300.0,
             seed: 1,
+            stop: None,
         }
     }
 }
@@ -220,7 +225,8 @@ pub fn walk_with_audio(
     mouth: &mut dyn Mouth,
 ) -> anyhow::Result<Walk> {
     let blackout = parse_blackout(&args.blackout)?;
-    let w = sim_walk(cfg, &args.site, args.seed, blackout, args.max_time_s)?;
+    let mut w = sim_walk(cfg, &args.site, args.seed, blackout, args.max_time_s)?;
+    w.options.stop.clone_from(&args.stop);
     let recognizer = match recognizer {
         Some(r) => r,
         None => open_recognizer(cfg, &w.site.bundle.destinations)?,
@@ -287,12 +293,26 @@ pub fn run(cfg: &Config, args: &GuideArgs) -> anyhow::Result<()> {
             let started = Instant::now();
             let r = run_wav(cfg, args, pcm, Some(recognizer), synth)?;
             let mut stdout = std::io::stdout().lock();
+            writeln!(
+                stdout,
+                "localizer: {}; recognizer: {}; speaker: {}",
+                r.walk.localizer,
+                cfg.voice.recognizer.backend(),
+                cfg.voice.speaker.backend()
+            )?;
             for e in &r.walk.journey.entries {
                 writeln!(stdout, "{e}")?;
             }
             writeln!(stdout)?;
             let j = &r.walk.journey;
-            if j.arrived {
+            writeln!(stdout, "{}", demo::counts_line(j))?;
+            if j.interrupted {
+                writeln!(
+                    stdout,
+                    "interrupted after {:.1} s: the prompt was cut and the turret parked",
+                    j.duration_s
+                )?;
+            } else if j.arrived {
                 writeln!(
                     stdout,
                     "arrived at {} after {:.1} s of conversation and walking ({:.1} s wall); {} prompts in {}",

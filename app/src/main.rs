@@ -126,7 +126,22 @@ fn main() -> ExitCode {
     init_logging(cli.verbose);
     let result = config::Config::load(cli.config.as_deref()).and_then(|cfg| match cli.command {
         Command::Demo(args) => demo::run(&cfg, &args),
-        Command::Guide(args) => guide::run(&cfg, &args),
+        Command::Guide(mut args) => {
+            // SIGINT or SIGTERM: the loop cuts the prompt, parks the turret and returns;
+            // the process then exits 0. (Typed input keeps the default: Ctrl-C ends it.)
+            if args.voice != guide::VoiceMode::Text {
+                let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+                for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+                    if let Err(e) =
+                        signal_hook::flag::register(signal, std::sync::Arc::clone(&stop))
+                    {
+                        tracing::warn!("cannot watch signal {signal}: {e}");
+                    }
+                }
+                args.stop = Some(stop);
+            }
+            guide::run(&cfg, &args)
+        }
         Command::Plan(args) => plan::run(&cfg, &args),
         Command::Sweep(args) => sweep::run(&cfg, &args),
         Command::Map(args) => map_cmd::run(&args),

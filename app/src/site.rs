@@ -99,12 +99,15 @@ pub struct SimWalk {
     pub site: Site,
     /// The session over its bundle.
     pub session: NavigationSession,
-    /// The walker, standing at the start.
-    pub walker: Walker,
+    /// The walker, standing at the start; `None` on a real rig (a real camera sees a
+    /// real person walk).
+    pub walker: Option<Walker>,
     /// The localizer over the simulated world (or the rig's, from the configuration).
     pub localizer: Box<dyn Localizer>,
     /// The loop's settings.
     pub options: DriveOptions,
+    /// The localizer's backends in words.
+    pub localizer_label: String,
 }
 
 /// A finished walk: what happened, and on which building.
@@ -117,6 +120,8 @@ pub struct Walk {
     pub label: String,
     /// The distance from the wearer's true position to the last route's goal at the end.
     pub final_distance_m: Option<f64>,
+    /// The localizer's backends in words (`aruco (camera sim 1920×1080, …)`).
+    pub localizer: String,
 }
 
 impl Walk {
@@ -137,11 +142,11 @@ impl SimWalk {
         on_entry: Option<&'a mut dyn FnMut(&Entry)>,
     ) -> anyhow::Result<Walk> {
         let mut options = self.options;
-        options.realtime = realtime;
+        options.realtime |= realtime;
         let journey = Drive {
             session: self.session,
             localizer: self.localizer,
-            walker: Some(self.walker),
+            walker: self.walker,
             ears,
             mouth,
             options,
@@ -159,6 +164,7 @@ impl SimWalk {
             bundle: self.site.bundle,
             label: self.site.label,
             final_distance_m,
+            localizer: self.localizer_label,
         })
     }
 }
@@ -172,9 +178,13 @@ pub fn session_config(cfg: &Config) -> SessionConfig {
     }
 }
 
-/// Assembles a simulated walk on the building `args` names: the world is the bundle's
-/// grid and markers; the localizer is `[localizer]`'s (sim by default, with `blackout`
-/// added; the `aruco` localizer gets the bundle's marker database).
+/// Assembles a walk on the building `args` names. The localizer is `[localizer]`'s (sim
+/// by default, with `blackout` added; the `aruco` localizer gets the bundle's marker
+/// database). When it looks at a simulated world (the sim localizer, or a rendered
+/// camera) the world is the bundle's grid and markers and a simulated walker obeys the
+/// prompts; with a real camera there is no walker: the rig's wearer walks. A run with a
+/// device on the wall clock (a serial turret or its emulator, a real camera) is paced to
+/// real time.
 pub fn sim_walk(
     cfg: &Config,
     args: &SiteArgs,
@@ -189,7 +199,8 @@ pub fn sim_walk(
     let ctx: SimContext = site::sim_context(&site.bundle, start);
     let mut walker_cfg = cfg.walker.clone();
     walker_cfg.seed = walker_cfg.seed.wrapping_add(seed);
-    let walker = Walker::new(ctx.world.clone(), ctx.body.clone(), walker_cfg);
+    let simulated = cfg.localizer.simulated_world();
+    let walker = simulated.then(|| Walker::new(ctx.world.clone(), ctx.body.clone(), walker_cfg));
     let mut loc_cfg = cfg.localizer.clone();
     if let LocalizerConfig::Sim(c) = &mut loc_cfg {
         c.seed = c.seed.wrapping_add(seed);
@@ -197,13 +208,15 @@ pub fn sim_walk(
     }
     let localizer = loc_cfg
         .open(&OpenContext {
-            sim: Some(&ctx),
+            sim: simulated.then_some(&ctx),
             markers: Some(&site.bundle.markers),
             rig: waymark_maps::survey::RigGeometry::default(),
         })
-        .context("cannot start the localizer")?;
+        .with_context(|| format!("cannot start the localizer ({})", loc_cfg.describe()))?;
     let session = NavigationSession::new(&site.bundle, &session_config(cfg));
+    let localizer_label = loc_cfg.describe();
     Ok(SimWalk {
+        localizer_label,
         site,
         session,
         walker,
@@ -211,6 +224,7 @@ pub fn sim_walk(
         options: DriveOptions {
             max_time_s,
             stale_after_s: cfg.dialog.stale_after_s,
+            realtime: cfg.localizer.on_wall_clock(),
             ..DriveOptions::default()
         },
     })

@@ -25,7 +25,7 @@
 use std::time::{Duration, Instant};
 
 use nalgebra::Point2;
-use waymark_backends::localizer::{Localizer, LocalizerError, LocalizerStatus};
+use waymark_backends::localizer::{FaultyDevice, Localizer, LocalizerError, LocalizerStatus};
 use waymark_backends::sim::walker::{Walker, WalkerCommand};
 use waymark_maps::pose::{Pose2, position};
 use waymark_maps::route::Route;
@@ -497,8 +497,15 @@ pub struct DriveOptions {
     pub step_s: f64,
     /// Give up after this much time, seconds.
     pub max_time_s: f64,
-    /// Pace the clock to the wall clock (typed input; a microphone paces itself).
+    /// Pace the clock to the wall clock (typed input, a rig's devices; a microphone
+    /// paces itself). A loop that falls behind the wall clock takes a longer step to
+    /// catch up, so that the run's clock never lags the devices' (a camera frame is
+    /// never stamped after the loop's now).
     pub realtime: bool,
+    /// Set from outside (a signal handler) to end the run at once: the prompt playing
+    /// is cut, the localizer parks its devices, and [`Drive::run`] returns the journey
+    /// with [`Journey::interrupted`] set.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     /// The staleness limit of the loop's own freshness record (the dialog's
     /// `stale_after_s`), seconds.
     pub stale_after_s: f64,
@@ -511,6 +518,7 @@ impl Default for DriveOptions {
             max_time_s: 300.0,
             realtime: false,
             stale_after_s: 0.5,
+            stop: None,
         }
     }
 }
@@ -539,6 +547,10 @@ pub struct Journey {
     pub bumps: u32,
     /// Latencies of the replies that started at once after an accepted utterance.
     pub latencies: Vec<Latency>,
+    /// True when the run was ended from outside ([`DriveOptions::stop`]).
+    pub interrupted: bool,
+    /// What the localizer counted (frames, poses, hand-overs, re-acquisitions, faults).
+    pub localizer: waymark_backends::localizer::LocalizerCounts,
 }
 
 impl Journey {
@@ -602,6 +614,15 @@ struct Run<'a> {
     arrival_played: bool,
     /// (endpoint ms, compute ms so far, wall start) of the utterance waiting for a reply.
     pending_latency: Option<(f64, Instant)>,
+    /// The device the localizer reports as failed.
+    fault: Option<FaultyDevice>,
+}
+
+fn spoken_device(d: FaultyDevice) -> waymark_voice::prompt::Device {
+    match d {
+        FaultyDevice::Turret => waymark_voice::prompt::Device::Turret,
+        _ => waymark_voice::prompt::Device::Camera,
+    }
 }
 
 impl Run<'_> {
@@ -684,14 +705,56 @@ impl Run<'_> {
         Ok(())
     }
 
-    fn step(&mut self) -> Result<(), DriveError> {
-        let dt = self.d.options.step_s;
+    /// Tells the session when the localizer's devices fail or work again.
+    fn device_changes(&mut self, now: f64) -> Result<(), DriveError> {
+        let fault = match self.d.localizer.status() {
+            LocalizerStatus::DeviceFault { device, .. } => Some(device),
+            _ => None,
+        };
+        if fault == self.fault {
+            return Ok(());
+        }
+        if let Some(d) = self.fault.take() {
+            self.log(Entry::Note {
+                t_s: now,
+                text: format!("{d:?} working again").to_lowercase(),
+            });
+            let out = self.d.session.handle(
+                now,
+                Input::Device {
+                    device: spoken_device(d),
+                    working: true,
+                },
+            );
+            self.act(out)?;
+        }
+        if let Some(d) = fault {
+            self.log(Entry::Note {
+                t_s: now,
+                text: format!("{d:?} stopped").to_lowercase(),
+            });
+            let out = self.d.session.handle(
+                now,
+                Input::Device {
+                    device: spoken_device(d),
+                    working: false,
+                },
+            );
+            self.act(out)?;
+        }
+        self.fault = fault;
+        Ok(())
+    }
+
+    fn step(&mut self, dt: f64) -> Result<(), DriveError> {
         self.now_s += dt;
         let now = self.now_s;
         if let Some(w) = self.d.walker.as_mut() {
             w.step(dt, now);
         }
-        match self.d.localizer.poll(now).map_err(DriveError::Localizer)? {
+        let polled = self.d.localizer.poll(now).map_err(DriveError::Localizer)?;
+        self.device_changes(now)?;
+        match polled {
             Some(est) => {
                 if !self.tracking {
                     self.tracking = true;
@@ -760,12 +823,30 @@ impl Drive<'_> {
             arrival_playing: false,
             arrival_played: false,
             pending_latency: None,
+            fault: None,
         };
         let out = r.d.session.handle(0.0, Input::Start);
         r.act(out)?;
         let wall = Instant::now();
+        let stop = r.d.options.stop.clone();
+        let stopped = || {
+            stop.as_ref()
+                .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
+        };
         while r.now_s < r.d.options.max_time_s && !r.arrival_played && !r.d.ears.closed() {
-            r.step()?;
+            if stopped() {
+                r.j.interrupted = true;
+                break;
+            }
+            let step_s = r.d.options.step_s;
+            let dt = if r.d.options.realtime {
+                // Behind the wall clock: one longer step catches up (at most 0.25 s, so
+                // that the walker and the endpointer still take sensible steps).
+                (wall.elapsed().as_secs_f64() - r.now_s).clamp(step_s, 0.25)
+            } else {
+                step_s
+            };
+            r.step(dt)?;
             if r.d.options.realtime {
                 let target = Duration::from_secs_f64(r.now_s);
                 if let Some(wait) = target.checked_sub(wall.elapsed()) {
@@ -773,6 +854,20 @@ impl Drive<'_> {
                 }
             }
         }
+        if r.j.interrupted {
+            // Quiet at once, then the turret home; a failure to park is logged, not
+            // fatal: the program is ending either way.
+            let now = r.now_s;
+            r.d.mouth.stop(now)?;
+            r.log(Entry::Note {
+                t_s: now,
+                text: "interrupted: speech cut, turret parked".into(),
+            });
+            if let Err(e) = r.d.localizer.park() {
+                tracing::warn!("could not park the turret: {e}");
+            }
+        }
+        r.j.localizer = r.d.localizer.counts();
         r.j.duration_s = r.now_s;
         if let Some(w) = r.d.walker.as_ref() {
             r.j.track = w.track().iter().map(|p| p.pose).collect();

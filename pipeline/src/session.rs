@@ -61,6 +61,14 @@ pub enum Input {
     Pose(PoseEstimate),
     /// The localizer lost every marker.
     PoseLost,
+    /// A device of the rig stopped working or works again (said once each way; no
+    /// movement prompt meanwhile).
+    Device {
+        /// The device.
+        device: waymark_voice::prompt::Device,
+        /// True when it works again.
+        working: bool,
+    },
     /// The clock ticked; `speaking` tells whether the speech output is still playing the
     /// prompt last started. The queue decides what to say next only on ticks.
     Tick {
@@ -242,6 +250,10 @@ impl NavigationSession {
             }
             Input::PoseLost => {
                 let actions = self.dialog.handle(Event::PoseLost);
+                self.execute(actions, &mut out);
+            }
+            Input::Device { device, working } => {
+                let actions = self.dialog.handle(Event::Device { device, working });
                 self.execute(actions, &mut out);
             }
             Input::Tick { speaking } => self.speak(speaking, &mut out),

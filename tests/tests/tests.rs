@@ -12,6 +12,11 @@
 //!   brute-force line of sight, `bound ≤ better ≤ paper`, bad input, the sweep.
 //! - `rendered`: the plan's coverage re-checked by rendering the camera at points along
 //!   every edge and running OpenCV's detector (feature `opencv`).
+//! - `rig`: the rig's hardware-in-the-loop simulation (`packaging/rig-sim.toml`: rendered
+//!   camera, OpenCV detector and tracker, the serial turret driver on the firmware
+//!   emulator's pseudo-terminal, PocketSphinx, espeak-ng, real time): a spoken
+//!   conversation to arrival, a camera stall and a vanished turret port mid-walk
+//!   (features `opencv`, `pocketsphinx`, `espeak`).
 //! - `sites`: a building that is not the demo (the Willow Garage office with its
 //!   destinations file), prepared once for the tests that walk through it.
 //! - `speech`: every new voice command from a WAV; speech of the held-out evaluation set
@@ -26,6 +31,8 @@ mod placement;
 mod plan;
 #[cfg(feature = "opencv")]
 mod rendered;
+#[cfg(all(feature = "opencv", feature = "pocketsphinx", feature = "espeak"))]
+mod rig;
 mod sites;
 #[cfg(feature = "pocketsphinx")]
 mod speech;

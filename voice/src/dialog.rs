@@ -26,7 +26,7 @@ use crate::intent::{self, Intent, Stakes};
 use crate::matching::{MatchResult, Matcher};
 use crate::phrasing::{Phraser, TurnWords, Units, Verbosity};
 use crate::prompt::{
-    BEAR_RAD, BEAR_SLIGHT_RAD, Place, Prompt, Relative, Side, Target, VoiceChange,
+    BEAR_RAD, BEAR_SLIGHT_RAD, Device, Place, Prompt, Relative, Side, Target, VoiceChange,
 };
 
 /// A pose may be stamped this far after the dialog's now and still count (rounding of
@@ -78,6 +78,16 @@ pub enum Event {
     },
     /// The localizer lost every marker.
     PoseLost,
+    /// A device of the rig stopped working (`working` false) or works again (true). A
+    /// fault is said once; while any device is faulty no pose is guided on, so no
+    /// movement prompt is said; when it works again guidance goes on from the next
+    /// fresh pose, the conversation unchanged.
+    Device {
+        /// The device.
+        device: Device,
+        /// True when it works again.
+        working: bool,
+    },
     /// The planner's answer to [`Action::Plan`].
     Route(Result<PlannedRoute, PlanError>),
     /// The clock: now, in seconds on the same clock as pose stamps.
@@ -438,6 +448,8 @@ pub struct Dialog {
     misses: u32,
     /// Guidance is paused ("pause guidance"): no movement prompts until "resume".
     paused: bool,
+    /// The devices that have failed and not come back: no pose is fresh meanwhile.
+    device_faults: Vec<Device>,
     /// Routes planned afresh because something was in the way, since the route was
     /// asked for or guidance resumed (see [`MAX_BLOCKED_RETRIES`]).
     blocked_retries: u32,
@@ -530,6 +542,7 @@ impl Dialog {
             last_reask_s: None,
             misses: 0,
             paused: false,
+            device_faults: Vec::new(),
             blocked_retries: 0,
             rate_step: 0,
             volume_step: 0,
@@ -669,6 +682,7 @@ impl Dialog {
                     self.start_search(&mut out);
                 }
             }
+            Event::Device { device, working } => self.on_device(device, working, &mut out),
             Event::Route(result) => self.on_route(result, &mut out),
             Event::Tick(now_s) => {
                 self.now_s = self.now_s.max(now_s);
@@ -684,7 +698,7 @@ impl Dialog {
     // ----- pose and safety -----
 
     fn fresh_pose(&self) -> Option<&PoseEstimate> {
-        if self.pose_lost {
+        if self.pose_lost || !self.device_faults.is_empty() {
             return None;
         }
         self.pose
@@ -695,6 +709,43 @@ impl Dialog {
     /// True while the dialog depends on a live pose: guiding, or waiting to plan.
     fn needs_pose(&self) -> bool {
         self.guidance.is_some() || self.pending_plan.is_some()
+    }
+
+    /// A device failed or is back (see [`Event::Device`]).
+    fn on_device(&mut self, device: Device, working: bool, out: &mut Vec<Action>) {
+        let known = self.device_faults.contains(&device);
+        if !working && !known {
+            self.device_faults.push(device);
+            if let Some(g) = &mut self.guidance {
+                // Whatever the wearer was doing, they are now standing still.
+                g.told = None;
+            }
+            // The fault's own words replace the marker search's: the wearer hears what
+            // happened once, and nothing about turning to find a marker meanwhile.
+            self.searching = true;
+            self.search_since_s = self.now_s;
+            self.search_turn_asked = true;
+            self.search_gave_up = true;
+            self.emit(Prompt::DeviceStopped { device }, out);
+        } else if working && known {
+            self.device_faults.retain(|d| *d != device);
+            self.emit(Prompt::DeviceWorking { device }, out);
+            if self.device_faults.is_empty() && self.needs_pose() {
+                // The wearer already stands still: a quiet search, whose later prompts
+                // start again from the beginning; the next fresh pose says "Marker
+                // found." and the current instruction.
+                self.searching = true;
+                self.search_since_s = self.now_s;
+                self.search_turn_asked = false;
+                self.search_gave_up = false;
+                out.push(Action::PointTurret(TurretRequest::Sweep));
+            }
+        }
+    }
+
+    /// The devices that have failed and are not back, in the order they failed.
+    pub fn device_faults(&self) -> &[Device] {
+        &self.device_faults
     }
 
     /// "Please stop, I am looking for a marker." once per loss, and sweep.

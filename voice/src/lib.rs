@@ -45,4 +45,4 @@ pub use not_in_build::NotInBuild;
 
 pub use dialog::{Action, Dialog, DialogConfig, Event, PlannedRoute, State, TurretRequest};
 pub use phrasing::{Phraser, Units, Verbosity};
-pub use prompt::{Motion, Place, Priority, Prompt, Relative, Side, Target};
+pub use prompt::{Device, Motion, Place, Priority, Prompt, Relative, Side, Target};

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use waymark_maps::destination::Category;
 
 use crate::intent::category_words;
-use crate::prompt::{Place, Prompt, Relative, Side, Target, VoiceChange};
+use crate::prompt::{Device, Place, Prompt, Relative, Side, Target, VoiceChange};
 
 /// One foot in metres, exactly (international foot).
 pub const FOOT_M: f64 = 0.3048;
@@ -466,6 +466,16 @@ impl Phraser {
                 your left, on the spot, until I say stop."
                 .to_string(),
             Prompt::MarkerFound => "Marker found.".to_string(),
+            Prompt::DeviceStopped { device } => match device {
+                Device::Camera => "The camera has stopped. Please stand still.".to_string(),
+                Device::Turret => {
+                    "The camera turret has stopped. Please stand still.".to_string()
+                }
+            },
+            Prompt::DeviceWorking { device } => match device {
+                Device::Camera => "Camera working again.".to_string(),
+                Device::Turret => "Camera turret working again.".to_string(),
+            },
             Prompt::Cancelled => "Guidance cancelled.".to_string(),
             Prompt::NotUnderstood => "Sorry, I didn't catch that.".to_string(),
             Prompt::DidYouSay { place } => format!("Did you say {}?", mid(place)),

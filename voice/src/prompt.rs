@@ -197,6 +197,16 @@ pub enum Motion {
     },
 }
 
+/// A device of the rig whose failure the wearer is told about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Device {
+    /// The turret camera: no frames.
+    Camera,
+    /// The camera turret: its serial port vanished or it went silent.
+    Turret,
+}
+
 /// Everything the dialog can say, as data. [`crate::phrasing::Phraser::say`] words it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Prompt {
@@ -296,6 +306,17 @@ pub enum Prompt {
     StillLost,
     /// "Marker found." (followed by the current instruction)
     MarkerFound,
+    /// "The camera has stopped. Please stand still." (said once per fault; no movement
+    /// prompt until the device works again)
+    DeviceStopped {
+        /// The device that failed.
+        device: Device,
+    },
+    /// "Camera working again." (guidance goes on from the next fresh pose)
+    DeviceWorking {
+        /// The device that is back.
+        device: Device,
+    },
     /// "Guidance cancelled."
     Cancelled,
     /// "Sorry, I didn't catch that."
@@ -416,6 +437,7 @@ impl Prompt {
             | Prompt::KeepGoing { .. }
             | Prompt::TurnToFindMarker
             | Prompt::MarkerFound
+            | Prompt::DeviceWorking { .. }
             | Prompt::RouteSummary { .. }
             | Prompt::TurnAhead { .. } => Priority::Guidance,
             // Answers to what the wearer asked: they come before landmarks and other
@@ -455,6 +477,7 @@ impl Prompt {
             | Prompt::Blocked
             | Prompt::StillBlocked
             | Prompt::StillLost
+            | Prompt::DeviceStopped { .. }
             | Prompt::Arrived { .. }
             | Prompt::Cancelled
             | Prompt::Paused

@@ -9,8 +9,8 @@ use waymark_maps::destination::{Category, Destination};
 use waymark_maps::pose::{Pose2, PoseEstimate, heading, pose2, position};
 use waymark_maps::route::{PlanError, Route};
 use waymark_voice::{
-    Action, Dialog, DialogConfig, Event, Motion, PlannedRoute, Prompt, State, TurretRequest, Units,
-    Verbosity,
+    Action, Device, Dialog, DialogConfig, Event, Motion, PlannedRoute, Prompt, State,
+    TurretRequest, Units, Verbosity,
 };
 
 fn dest(
@@ -707,6 +707,50 @@ fn pose_lost_mid_route_stops_then_resumes() {
             "You have arrived at room 104. It is on your right.",
             "[finished]"
         ])
+    );
+}
+
+#[test]
+fn a_device_fault_is_said_once_no_pose_is_guided_on_and_guidance_resumes_when_it_is_back() {
+    let mut sc = guiding_to_104(expert());
+    sc.pose(3.0, 0.0, 0.0, 0.2);
+    sc.pose(5.0, 0.0, 0.0, 0.8);
+    let camera = |working| Event::Device {
+        device: Device::Camera,
+        working,
+    };
+    assert_eq!(
+        sc.ev(camera(false)),
+        s(&["The camera has stopped. Please stand still."])
+    );
+    assert_eq!(sc.dialog.device_faults(), &[Device::Camera]);
+    // Said once: the same fault again, ticks, a lost marker and a long wait say nothing
+    // (no marker search, no "turn to find a marker").
+    assert_eq!(sc.ev(camera(false)), s(&[]));
+    assert_eq!(sc.tick(1.5), s(&[]));
+    assert_eq!(sc.ev(Event::PoseLost), s(&[]));
+    assert_eq!(sc.tick(60.0), s(&[]));
+    // A pose that still arrives (the turret fails, the camera does not) is not guided on.
+    assert_eq!(sc.pose(6.0, 0.0, NORTH, 60.1), s(&[]));
+    assert!(!sc.dialog.pose_is_fresh());
+    // Back: said once, a quiet search, then the current instruction from a fresh pose.
+    assert_eq!(
+        sc.ev(camera(true)),
+        s(&["Camera working again.", "[sweep]"])
+    );
+    assert_eq!(sc.ev(camera(true)), s(&[]));
+    assert_eq!(
+        sc.pose(6.0, 0.0, 0.0, 61.0),
+        s(&["Marker found.", "[track]", "Go straight, about 6 metres."])
+    );
+    // The turret's own words.
+    let turret = Event::Device {
+        device: Device::Turret,
+        working: false,
+    };
+    assert_eq!(
+        sc.ev(turret),
+        s(&["The camera turret has stopped. Please stand still."])
     );
 }
 

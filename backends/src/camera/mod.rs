@@ -315,6 +315,10 @@ pub struct SimCameraConfig {
     pub blur_sigma_px: f64,
     /// Seed of the noise; frame `i` uses `seed + i`.
     pub seed: u64,
+    /// Stretches of the run's clock, `[start_s, end_s]` seconds, in which the camera
+    /// delivers no frame (every grab is [`CameraError::Stalled`]): the fault injection of
+    /// the rig's simulation, as a USB camera that hangs (default none).
+    pub stalls: Vec<[f64; 2]>,
 }
 
 impl Default for SimCameraConfig {
@@ -326,6 +330,7 @@ impl Default for SimCameraConfig {
             noise_sigma: 2.0,
             blur_sigma_px: 0.5,
             seed: 0,
+            stalls: Vec::new(),
         }
     }
 }
@@ -359,6 +364,15 @@ impl SimCameraConfig {
         let non_negative = |v: f64| v.is_finite() && v >= 0.0;
         if !(non_negative(self.noise_sigma) && non_negative(self.blur_sigma_px)) {
             return bad("noise_sigma and blur_sigma_px must be zero or more".to_owned());
+        }
+        if let Some([a, b]) = self
+            .stalls
+            .iter()
+            .find(|[a, b]| !(a.is_finite() && b.is_finite() && a < b))
+        {
+            return bad(format!(
+                "a stall is [start_s, end_s] with start before end, got [{a}, {b}]"
+            ));
         }
         Ok(())
     }

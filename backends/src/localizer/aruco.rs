@@ -75,6 +75,10 @@ pub struct ArucoConfig {
     pub full_frame_every_frames: NonZeroU32,
     /// The marker tracker (`[localizer.tracker]`).
     pub tracker: TrackerConfig,
+    /// Frames are processed at most at this rate, Hz (default 15, the paper's): a poll
+    /// sooner than one period after the previous frame grabs nothing. A camera that runs
+    /// faster has its newest frame taken (see the `opencv` camera).
+    pub frame_rate_hz: f64,
 }
 
 impl Default for ArucoConfig {
@@ -85,9 +89,20 @@ impl Default for ArucoConfig {
             roi: true,
             full_frame_every_frames: FULL_FRAME_EVERY_FRAMES,
             tracker: TrackerConfig::default(),
+            frame_rate_hz: 15.0,
         }
     }
 }
+
+/// A camera that has delivered no frame for this long, seconds, has stopped: the wearer is
+/// told. Shorter than the dialog's staleness limit (0.5 s by default), so that the wearer
+/// hears what happened ("The camera has stopped.") rather than a marker search; about
+/// four frames at 15 Hz. (An `opencv` camera reports a stall only after its own
+/// `stall_timeout_s`, 0.5 s by default, and is a fault at once then.)
+pub const CAMERA_FAULT_AFTER_S: f64 = 0.3;
+
+/// How often a failed device is reopened, seconds.
+pub const REOPEN_EVERY_S: f64 = 1.0;
 
 #[cfg(feature = "opencv")]
 pub use real::*;
@@ -100,9 +115,11 @@ mod real {
     use waymark_maps::pose::{Pose3, PoseEstimate, lift};
     use waymark_maps::survey::{FaceObservation, RigGeometry, base_from_camera};
 
-    use super::ArucoConfig;
-    use crate::camera::{Camera, CameraConfig, CameraError, OpenCvCamera};
-    use crate::localizer::{Localizer, LocalizerError, LocalizerStatus};
+    use super::{ArucoConfig, CAMERA_FAULT_AFTER_S, REOPEN_EVERY_S};
+    use crate::camera::{Camera, CameraConfig, CameraError, OpenCvCamera, OpenCvCameraConfig};
+    use crate::localizer::{
+        FaultyDevice, Localizer, LocalizerCounts, LocalizerError, LocalizerStatus,
+    };
     use crate::open::OpenContext;
     use crate::sim::camera::{SharedPanTilt, SimCamera};
     use crate::tracker::{FrameSearch, FrameState, MarkerTracker, TrackerOutput, TrackerStatus};
@@ -139,6 +156,12 @@ mod real {
         pub stalls: u64,
         /// Frames in which the turret was aimed by the MOSSE bridge.
         pub bridged: u64,
+        /// Poses published after a search or a fault.
+        pub reacquisitions: u64,
+        /// Device faults noticed.
+        pub faults: u64,
+        /// Devices that worked again after a fault.
+        pub recoveries: u64,
     }
 
     /// The `aruco` localizer (see the module docs).
@@ -157,6 +180,20 @@ mod real {
         mosse: Option<MosseBridge>,
         /// `fx, fy, cx, cy` of the camera, for aiming at a bridged box.
         pinhole: [f64; 4],
+        /// Seconds between processed frames.
+        frame_period_s: f64,
+        /// The run's time of the newest grab.
+        last_grab_s: Option<f64>,
+        /// When the camera's current stall began.
+        stall_since_s: Option<f64>,
+        /// The device that has failed, and since when.
+        fault: Option<(FaultyDevice, f64)>,
+        /// When a failed device was last reopened.
+        last_reopen_s: f64,
+        /// What an `opencv` camera is reopened from after it failed.
+        camera_config: Option<OpenCvCameraConfig>,
+        /// True until a pose is published after a search or a fault.
+        lost: bool,
     }
 
     impl ArucoLocalizer {
@@ -186,6 +223,13 @@ mod real {
                 last_published_s: f64::NEG_INFINITY,
                 last_output: None,
                 stats: ArucoStats::default(),
+                frame_period_s: 0.0,
+                last_grab_s: None,
+                stall_since_s: None,
+                fault: None,
+                last_reopen_s: f64::NEG_INFINITY,
+                camera_config: None,
+                lost: false,
             }
         }
 
@@ -197,6 +241,14 @@ mod real {
             let markers = ctx
                 .require_markers("localizer", "aruco")
                 .map_err(|reason| LocalizerError::InvalidConfig { reason })?;
+            if !(config.frame_rate_hz.is_finite() && config.frame_rate_hz > 0.0) {
+                return Err(LocalizerError::InvalidConfig {
+                    reason: format!(
+                        "frame_rate_hz must be a positive number, got {}",
+                        config.frame_rate_hz
+                    ),
+                });
+            }
             let (camera, intrinsics, pan_tilt): (Box<dyn Camera>, Intrinsics, _) =
                 match &config.camera {
                     CameraConfig::Opencv(c) => {
@@ -225,7 +277,7 @@ mod real {
             let detector = Detector::new(detector_cfg, &intrinsics)?;
             let turret = config.turret.open(ctx)?;
             let tracker = MarkerTracker::new(markers.clone(), ctx.rig, config.tracker.clone());
-            Ok(Self::new(
+            let mut localizer = Self::new(
                 camera,
                 turret,
                 detector,
@@ -233,7 +285,109 @@ mod real {
                 tracker,
                 ctx.rig,
                 pan_tilt,
-            ))
+            );
+            localizer.frame_period_s = 1.0 / config.frame_rate_hz;
+            if let CameraConfig::Opencv(c) = &config.camera {
+                localizer.camera_config = Some(c.clone());
+            }
+            Ok(localizer)
+        }
+
+        /// Notes that `device` failed (once per fault).
+        fn failed(&mut self, device: FaultyDevice, now_s: f64, why: &dyn std::fmt::Display) {
+            if self.fault.is_none() {
+                tracing::warn!(?device, "device fault: {why}");
+                self.stats.faults += 1;
+                self.fault = Some((device, now_s));
+                self.lost = true;
+            }
+        }
+
+        /// Notes that `device` works.
+        fn working(&mut self, device: FaultyDevice) {
+            if self.fault.is_some_and(|(d, _)| d == device) {
+                tracing::info!(?device, "device working again");
+                self.stats.recoveries += 1;
+                self.fault = None;
+            }
+        }
+
+        /// True when a failed device may be reopened now (at most every
+        /// [`REOPEN_EVERY_S`]).
+        fn may_reopen(&mut self, now_s: f64) -> bool {
+            if now_s - self.last_reopen_s >= REOPEN_EVERY_S {
+                self.last_reopen_s = now_s;
+                true
+            } else {
+                false
+            }
+        }
+
+        /// The turret's state, or `None` after noting a fault (and trying to reconnect a
+        /// vanished port).
+        fn turret_state(
+            &mut self,
+            now_s: f64,
+        ) -> Result<Option<crate::turret::TurretState>, LocalizerError> {
+            match self.turret.state() {
+                Ok(state) => {
+                    self.working(FaultyDevice::Turret);
+                    Ok(Some(state))
+                }
+                Err(e @ crate::turret::TurretError::InvalidConfig { .. }) => Err(e.into()),
+                Err(e) => {
+                    self.failed(FaultyDevice::Turret, now_s, &e);
+                    if matches!(
+                        e,
+                        crate::turret::TurretError::Disconnected { .. }
+                            | crate::turret::TurretError::Open { .. }
+                    ) && self.may_reopen(now_s)
+                        && let Err(e) = self.turret.reconnect()
+                    {
+                        tracing::debug!("turret not back yet: {e}");
+                    }
+                    Ok(None)
+                }
+            }
+        }
+
+        /// Grabs a frame, or `None` after noting a stall or a fault (and trying to
+        /// reopen a failed camera).
+        fn grab(&mut self, now_s: f64) -> Result<Option<crate::camera::Frame>, LocalizerError> {
+            match self.camera.grab() {
+                Ok(frame) => {
+                    self.stall_since_s = None;
+                    self.working(FaultyDevice::Camera);
+                    Ok(Some(frame))
+                }
+                Err(CameraError::Stalled { waited_s, .. }) => {
+                    self.stats.stalls += 1;
+                    let since = *self.stall_since_s.get_or_insert(now_s - waited_s);
+                    // A missed frame or two says nothing about the markers: the status
+                    // stays until the stall is long enough to be a fault.
+                    if now_s - since >= CAMERA_FAULT_AFTER_S - 1e-9 {
+                        self.failed(
+                            FaultyDevice::Camera,
+                            now_s,
+                            &format_args!("no frame for {:.1} s", now_s - since),
+                        );
+                    }
+                    Ok(None)
+                }
+                Err(e @ (CameraError::Failed { .. } | CameraError::Open { .. })) => {
+                    self.failed(FaultyDevice::Camera, now_s, &e);
+                    if let Some(c) = self.camera_config.clone()
+                        && self.may_reopen(now_s)
+                    {
+                        match OpenCvCamera::open(&c) {
+                            Ok(camera) => self.camera = Box::new(camera),
+                            Err(e) => tracing::debug!("camera not back yet: {e}"),
+                        }
+                    }
+                    Ok(None)
+                }
+                Err(e) => Err(e.into()),
+            }
         }
 
         /// Turns the MOSSE bridge off (or on again with `config`).
@@ -302,21 +456,22 @@ mod real {
                 return Err(LocalizerError::TimeWentBackwards { now_s, last_s });
             }
             self.last_poll_s = Some(now_s);
-            let state = self.turret.state()?;
+            if self
+                .last_grab_s
+                .is_some_and(|t| now_s - t < self.frame_period_s - 1e-9)
+            {
+                return Ok(None);
+            }
+            self.last_grab_s = Some(now_s);
+            let Some(state) = self.turret_state(now_s)? else {
+                return Ok(None);
+            };
             if let Some(h) = &self.pan_tilt {
                 let mut g = h.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
                 *g = (state.pan_rad, state.tilt_rad);
             }
-            let frame = match self.camera.grab() {
-                Ok(frame) => frame,
-                Err(CameraError::Stalled { .. }) => {
-                    self.stats.stalls += 1;
-                    if !matches!(self.status, LocalizerStatus::Searching { .. }) {
-                        self.status = LocalizerStatus::Searching { since_s: now_s };
-                    }
-                    return Ok(None);
-                }
-                Err(e) => return Err(e.into()),
+            let Some(frame) = self.grab(now_s)? else {
+                return Ok(None);
             };
             let image = frame.image.to_mat()?;
             let detections = self.detector.detect(&image)?;
@@ -398,7 +553,14 @@ mod real {
                     self.stats.bridged += 1;
                 }
             }
-            self.turret.command(command.0, command.1)?;
+            match self.turret.command(command.0, command.1) {
+                Ok(()) => {}
+                Err(e @ crate::turret::TurretError::InvalidCommand { .. }) => return Err(e.into()),
+                Err(e) => {
+                    self.failed(FaultyDevice::Turret, now_s, &e);
+                    return Ok(None);
+                }
+            }
             if out.flags.handed_over {
                 self.stats.handovers += 1;
             }
@@ -418,13 +580,39 @@ mod real {
             if let Some(p) = &pose {
                 self.last_published_s = p.stamp_s;
                 self.stats.published += 1;
+                if self.lost {
+                    self.stats.reacquisitions += 1;
+                }
+                self.lost = false;
+            } else if matches!(self.status, LocalizerStatus::Searching { .. }) {
+                self.lost = true;
             }
             self.last_output = Some(out);
             Ok(pose)
         }
 
         fn status(&self) -> LocalizerStatus {
-            self.status
+            match self.fault {
+                Some((device, since_s)) => LocalizerStatus::DeviceFault { device, since_s },
+                None => self.status,
+            }
+        }
+
+        fn counts(&self) -> LocalizerCounts {
+            LocalizerCounts {
+                frames: self.stats.frames,
+                poses: self.stats.published,
+                handovers: self.stats.handovers,
+                reacquisitions: self.stats.reacquisitions,
+                stalls: self.stats.stalls,
+                faults: self.stats.faults,
+                recoveries: self.stats.recoveries,
+            }
+        }
+
+        fn park(&mut self) -> Result<(), LocalizerError> {
+            self.turret.reset()?;
+            Ok(())
         }
     }
 }

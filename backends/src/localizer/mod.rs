@@ -46,6 +46,17 @@ pub trait Localizer: Send {
 
     /// What the localizer is doing, as of the newest frame it has delivered.
     fn status(&self) -> LocalizerStatus;
+
+    /// What it counted so far (zero where a backend does not count).
+    fn counts(&self) -> LocalizerCounts {
+        LocalizerCounts::default()
+    }
+
+    /// Parks the devices before the program exits (the turret goes home). Backends
+    /// without a device do nothing.
+    fn park(&mut self) -> Result<(), LocalizerError> {
+        Ok(())
+    }
 }
 
 /// What a localizer is doing.
@@ -65,6 +76,46 @@ pub enum LocalizerStatus {
         /// The measurement time of the first frame without a marker, seconds.
         since_s: f64,
     },
+    /// A device the localizer depends on has stopped (the camera delivers no frame, the
+    /// turret's port vanished or it went silent). No pose comes until it works again;
+    /// the localizer keeps trying to reopen it on every poll.
+    DeviceFault {
+        /// Which device.
+        device: FaultyDevice,
+        /// When the fault was noticed, seconds on the run's clock.
+        since_s: f64,
+    },
+}
+
+/// A device of a localizer that can fail while it runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum FaultyDevice {
+    /// The camera.
+    Camera,
+    /// The camera turret.
+    Turret,
+}
+
+/// Counters of a localizer's run, for the transcript of a rig run. Backends that do not
+/// count leave them at zero.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LocalizerCounts {
+    /// Camera frames processed.
+    pub frames: u64,
+    /// Poses published, each from a fresh detection.
+    pub poses: u64,
+    /// Hand-overs from one cuboid to another.
+    pub handovers: u64,
+    /// Re-acquisitions: a pose after searching.
+    pub reacquisitions: u64,
+    /// Grabs that delivered no frame.
+    pub stalls: u64,
+    /// Device faults noticed (camera or turret).
+    pub faults: u64,
+    /// Devices reopened after a fault.
+    pub recoveries: u64,
 }
 
 /// Why a localizer failed.
@@ -163,6 +214,55 @@ impl LocalizerConfig {
         match self {
             Self::Sim(_) => "sim",
             Self::Aruco(_) => "aruco",
+        }
+    }
+
+    /// True when the localizer looks at the simulated world: the sim localizer, or the
+    /// `aruco` one on the rendered camera. Then a run needs the simulated world and a
+    /// simulated walker; with a real camera the wearer is real.
+    pub fn simulated_world(&self) -> bool {
+        match self {
+            Self::Sim(_) => true,
+            Self::Aruco(a) => matches!(a.camera, crate::camera::CameraConfig::Sim(_)),
+        }
+    }
+
+    /// True when a device of the localizer runs on the wall clock — a serial turret (or
+    /// its emulator) or a real camera — so a run must be paced to real time.
+    pub fn on_wall_clock(&self) -> bool {
+        match self {
+            Self::Sim(_) => false,
+            Self::Aruco(a) => {
+                matches!(a.turret, crate::turret::TurretConfig::Serial(_))
+                    || matches!(a.camera, crate::camera::CameraConfig::Opencv(_))
+            }
+        }
+    }
+
+    /// The backends in words, for a transcript: `aruco (camera sim 1920×1080, turret
+    /// serial /dev/ttyUSB0)`.
+    pub fn describe(&self) -> String {
+        match self {
+            Self::Sim(_) => "sim".to_owned(),
+            Self::Aruco(a) => {
+                let camera = match &a.camera {
+                    crate::camera::CameraConfig::Opencv(c) => format!("opencv {}", c.source),
+                    crate::camera::CameraConfig::Sim(c) => {
+                        format!("sim {}×{}", c.width_px, c.height_px)
+                    }
+                };
+                let turret = match &a.turret {
+                    crate::turret::TurretConfig::Serial(c) if c.emulator => {
+                        "serial, emulated firmware on a pseudo-terminal".to_owned()
+                    }
+                    crate::turret::TurretConfig::Serial(c) => format!("serial {}", c.port),
+                    crate::turret::TurretConfig::Sim(_) => "sim".to_owned(),
+                };
+                format!(
+                    "aruco (camera {camera}, turret {turret}, {} Hz)",
+                    a.frame_rate_hz
+                )
+            }
         }
     }
 

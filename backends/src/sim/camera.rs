@@ -470,6 +470,8 @@ pub struct SimCamera {
     intrinsics: Intrinsics,
     config: RenderConfig,
     index: u64,
+    /// When no frame comes, `[start_s, end_s]` on the body's clock.
+    stalls: Vec<[f64; 2]>,
 }
 
 impl SimCamera {
@@ -488,6 +490,7 @@ impl SimCamera {
             intrinsics,
             config,
             index: 0,
+            stalls: Vec::new(),
         }
     }
 
@@ -512,13 +515,15 @@ impl SimCamera {
         render.check().map_err(|e| CameraError::InvalidConfig {
             reason: e.to_string(),
         })?;
-        Ok(Self::new(
+        let mut camera = Self::new(
             context,
             rig,
             pan_tilt,
             Intrinsics::pinhole(fx, fy, cx, cy),
             render,
-        ))
+        );
+        camera.stalls.clone_from(&config.stalls);
+        Ok(camera)
     }
 
     /// The handle its pan and tilt are read from at each grab.
@@ -546,6 +551,16 @@ impl Camera for SimCamera {
 
     fn grab(&mut self) -> Result<Frame, CameraError> {
         let stamp_s = self.context.body.get().stamp_s;
+        if let Some([start_s, _]) = self
+            .stalls
+            .iter()
+            .find(|[a, b]| (*a..*b).contains(&stamp_s))
+        {
+            return Err(CameraError::Stalled {
+                waited_s: stamp_s - start_s,
+                camera: self.name().to_string(),
+            });
+        }
         let world_from_camera = self.world_from_camera();
         let mut config = self.config.clone();
         config.noise_seed = config.noise_seed.wrapping_add(self.index);

@@ -1,8 +1,9 @@
-//! The turret firmware emulated on a pseudo-terminal, for the tests: a named thread on
-//! the master side runs the [`FirmwareModel`] (the same limits and P-controller as the
-//! sim backend), parses commands with [`TurretCommand::parse`] and sends a
-//! [`format_report`] every control tick (50 Hz). The driver opens the slave by its path,
-//! exactly as it would open `/dev/ttyUSB0`.
+//! The turret firmware emulated on a pseudo-terminal, for the tests and the rig's
+//! hardware-in-the-loop simulation (`[localizer.turret] backend = "serial"`, `emulator =
+//! true`): a named thread on the master side runs the [`FirmwareModel`] (the same limits
+//! and P-controller as the sim backend) on the wall clock, parses commands with
+//! [`TurretCommand::parse`] and sends a [`format_report`] every control tick (50 Hz). The
+//! driver opens the slave by its path, exactly as it would open `/dev/ttyUSB0`.
 //!
 //! Faults are switched on through [`Faults`] while it runs: garbage bursts, reports cut
 //! into pieces or cut short, silence, garbage only, and vanishing (the thread exits and
@@ -17,71 +18,99 @@ use std::time::{Duration, Instant};
 
 use serialport::{SerialPort, TTYPort};
 
-use super::serial::{Frame, TurretCommand, format_report, take_frames};
-use super::{Dynamics, FirmwareModel};
+use super::serial::{
+    Frame, SerialTurret, SerialTurretConfig, TurretCommand, format_report, take_frames,
+};
+use super::{Dynamics, FirmwareModel, Turret, TurretError, TurretState};
 
 /// Faults to inject, switched while the emulator runs.
 #[derive(Debug, Default)]
-pub(crate) struct Faults {
+pub struct Faults {
     /// The next `n` reports come with garbage bytes and broken messages before them.
-    pub(crate) garbage_bursts: AtomicU32,
+    pub garbage_bursts: AtomicU32,
     /// The next `n` reports are each preceded by a cut-short report and written in two
     /// pieces a few milliseconds apart.
-    pub(crate) partial: AtomicU32,
+    pub partial: AtomicU32,
     /// No reports at all while set (the controller keeps running).
-    pub(crate) silent: AtomicBool,
+    pub silent: AtomicBool,
     /// Garbage instead of every report while set.
-    pub(crate) garbage_only: AtomicBool,
+    pub garbage_only: AtomicBool,
     /// The emulator exits and closes the master: the port vanishes.
-    pub(crate) vanish: AtomicBool,
+    pub vanish: AtomicBool,
     stop: AtomicBool,
 }
 
-/// What the emulator saw and did.
+/// What the emulator saw and did. The pan of the newest [`TRACE_TICKS`] ticks (a minute)
+/// and as many of the newest messages are kept, so that an emulator running for hours
+/// does not grow.
 #[derive(Debug, Default)]
-pub(crate) struct Trace {
+pub struct Trace {
     /// Every message received, as text (without the `;`).
-    pub(crate) messages: Vec<String>,
+    pub messages: Vec<String>,
     /// The pan after every control tick, firmware degrees.
-    pub(crate) pan_deg: Vec<f64>,
+    pub pan_deg: Vec<f64>,
 }
 
 /// A running emulator and the slave side of its pseudo-terminal.
-pub(crate) struct Emulator {
+pub struct Emulator {
     /// Switch faults here.
-    pub(crate) faults: Arc<Faults>,
+    pub faults: Arc<Faults>,
     /// The slave's path, for the driver to open.
-    pub(crate) path: String,
-    handle: JoinHandle<Trace>,
+    pub path: String,
+    handle: Option<JoinHandle<Trace>>,
     // Held so that the path lives as long as the emulator.
     _slave: TTYPort,
 }
 
 impl Emulator {
-    /// A new pseudo-terminal with the firmware at home on its master.
-    pub(crate) fn start() -> Self {
-        let (master, slave) = TTYPort::pair().expect("no pseudo-terminal");
-        let path = slave.name().expect("the slave has no name");
+    /// A new pseudo-terminal with the firmware at home on its master. Fails when the
+    /// system has no pseudo-terminal to give or the thread cannot start.
+    pub fn start() -> io::Result<Self> {
+        let (master, slave) = TTYPort::pair().map_err(io::Error::from)?;
+        let path = slave
+            .name()
+            .ok_or_else(|| io::Error::other("the pseudo-terminal's slave has no name"))?;
         let faults = Arc::new(Faults::default());
         let f = faults.clone();
         let handle = std::thread::Builder::new()
             .name("turret-firmware-emulator".to_owned())
-            .spawn(move || run(master, &f))
-            .expect("cannot spawn the emulator");
-        Self {
+            .spawn(move || run(master, &f))?;
+        Ok(Self {
             faults,
             path,
-            handle,
+            handle: Some(handle),
             _slave: slave,
-        }
+        })
+    }
+
+    /// True once the emulator's thread has ended (stopped, vanished, or its port
+    /// failed).
+    pub fn ended(&self) -> bool {
+        self.handle.as_ref().is_none_or(JoinHandle::is_finished)
     }
 
     /// Stops the emulator (if it has not vanished) and returns its trace.
-    pub(crate) fn finish(self) -> Trace {
+    pub fn finish(mut self) -> Trace {
+        self.stop()
+    }
+
+    fn stop(&mut self) -> Trace {
         self.faults.stop.store(true, Ordering::SeqCst);
-        self.handle.join().expect("the emulator panicked")
+        self.handle
+            .take()
+            .and_then(|h| h.join().ok())
+            .unwrap_or_default()
     }
 }
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// How many control ticks of pan [`Trace::pan_deg`] keeps (one minute at 50 Hz).
+pub const TRACE_TICKS: usize = 3000;
 
 fn take(counter: &AtomicU32) -> bool {
     counter
@@ -113,6 +142,9 @@ fn run(mut master: TTYPort, faults: &Faults) -> Trace {
             }
             for frame in take_frames(&mut buf) {
                 let Frame::Message(m) = frame else { continue };
+                if trace.messages.len() >= TRACE_TICKS {
+                    trace.messages.drain(..TRACE_TICKS / 2);
+                }
                 trace
                     .messages
                     .push(String::from_utf8_lossy(&m).trim().to_owned());
@@ -134,6 +166,9 @@ fn run(mut master: TTYPort, faults: &Faults) -> Trace {
             next = now + tick;
         }
         model.tick();
+        if trace.pan_deg.len() >= TRACE_TICKS {
+            trace.pan_deg.drain(..TRACE_TICKS / 2);
+        }
         trace.pan_deg.push(model.pan_deg);
         if faults.silent.load(Ordering::SeqCst) {
             continue;
@@ -169,5 +204,63 @@ fn run(mut master: TTYPort, faults: &Faults) -> Trace {
                 std::thread::sleep(Duration::from_millis(4));
             }
         }
+    }
+}
+
+/// The serial driver talking to an emulator it started itself: `[… turret] backend =
+/// "serial"` with `emulator = true`, the rig's hardware-in-the-loop simulation. Every
+/// byte goes through the real driver and a real pseudo-terminal; only the servos are
+/// simulated.
+pub struct EmulatedTurret {
+    // Field order: the driver closes its port before the emulator stops.
+    driver: SerialTurret,
+    emulator: Emulator,
+}
+
+impl EmulatedTurret {
+    /// Starts an emulator and opens the driver on its pseudo-terminal (`config.port` is
+    /// replaced by the pseudo-terminal's path).
+    pub fn start(config: &SerialTurretConfig) -> Result<Self, TurretError> {
+        let emulator = Emulator::start().map_err(|source| TurretError::Io {
+            port: "a new pseudo-terminal for the turret emulator".to_owned(),
+            source,
+        })?;
+        let driver = SerialTurret::open(SerialTurretConfig {
+            port: emulator.path.clone(),
+            emulator: false,
+            ..config.clone()
+        })?;
+        Ok(Self { driver, emulator })
+    }
+
+    /// The emulator (its faults can be switched while it runs).
+    pub fn emulator(&self) -> &Emulator {
+        &self.emulator
+    }
+}
+
+impl Turret for EmulatedTurret {
+    fn name(&self) -> &str {
+        "serial (emulated firmware)"
+    }
+
+    fn command(&mut self, pan_rad: f64, tilt_rad: f64) -> Result<(), TurretError> {
+        self.driver.command(pan_rad, tilt_rad)
+    }
+
+    fn jump_pan(&mut self, pan_rad: f64) -> Result<(), TurretError> {
+        self.driver.jump_pan(pan_rad)
+    }
+
+    fn reset(&mut self) -> Result<(), TurretError> {
+        self.driver.reset()
+    }
+
+    fn state(&mut self) -> Result<TurretState, TurretError> {
+        self.driver.state()
+    }
+
+    fn reconnect(&mut self) -> Result<(), TurretError> {
+        self.driver.reconnect()
     }
 }

@@ -42,10 +42,12 @@
 //! |---|---|---|
 //! | `serial` | the paper's firmware over a serial port (`<pan>,<tilt>;`) | [`serial`] |
 //! | `sim` | the firmware model in the run's simulated time | [`sim`] |
+//!
+//! [`firmware`] emulates the firmware on a pseudo-terminal, for the tests and for the
+//! rig's hardware-in-the-loop simulation (`serial` with `emulator = true`).
 
 pub mod conformance;
-#[cfg(test)]
-pub(crate) mod firmware;
+pub mod firmware;
 pub mod serial;
 pub mod sim;
 
@@ -458,7 +460,8 @@ impl TurretError {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "backend", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TurretConfig {
-    /// The paper's turret firmware over a serial port.
+    /// The paper's turret firmware over a serial port (or its emulator on a
+    /// pseudo-terminal, `emulator = true`).
     Serial(SerialTurretConfig),
     /// The simulated turret (always available).
     Sim(SimTurretConfig),
@@ -483,6 +486,9 @@ impl TurretConfig {
     /// (`ctx.sim`); the serial backend ignores the context and opens the port.
     pub fn open(&self, ctx: &OpenContext<'_>) -> Result<Box<dyn Turret>, TurretError> {
         match self {
+            Self::Serial(config) if config.emulator => {
+                Ok(Box::new(firmware::EmulatedTurret::start(config)?))
+            }
             Self::Serial(config) => Ok(Box::new(SerialTurret::open(config.clone())?)),
             Self::Sim(config) => {
                 let sim = ctx

@@ -80,6 +80,11 @@ pub struct SerialTurretConfig {
     pub report_timeout_ms: u64,
     /// An axis within this many degrees of its target counts as settled (default 1°).
     pub settle_tolerance_deg: f64,
+    /// Start the turret firmware's emulator on a pseudo-terminal and talk to it instead
+    /// of `port` (default false): the rig's hardware-in-the-loop simulation
+    /// (`packaging/rig-sim.toml`). The emulator runs on the wall clock, so a run with it
+    /// is paced to real time.
+    pub emulator: bool,
 }
 
 impl Default for SerialTurretConfig {
@@ -89,6 +94,7 @@ impl Default for SerialTurretConfig {
             baud: 115_200,
             report_timeout_ms: 500,
             settle_tolerance_deg: 1.0,
+            emulator: false,
         }
     }
 }

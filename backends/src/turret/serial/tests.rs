@@ -93,7 +93,7 @@ fn frames_are_split_and_reassembled() {
 
 #[test]
 fn serial_conformance_against_the_emulated_firmware() {
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     let mut t = open(&emu.path);
     turret_conformance(&mut t, &mut sleep);
     drop(t);
@@ -109,7 +109,7 @@ fn serial_conformance_against_the_emulated_firmware() {
 
 #[test]
 fn serial_a_90_degree_step_settles_within_1_degree_in_under_a_second() {
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     let mut t = open(&emu.path);
     assert!(t.state().unwrap().pan_rad.abs() < 1e-9);
     t.command(90.0 * DEG, 0.0).unwrap();
@@ -128,7 +128,7 @@ fn serial_a_90_degree_step_settles_within_1_degree_in_under_a_second() {
 
 #[test]
 fn serial_the_long_way_round_from_350_to_370() {
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     let mut t = open(&emu.path);
     // Firmware 350° (pan +170°) …
     t.command(170.0 * DEG, 0.0).unwrap();
@@ -158,7 +158,7 @@ fn serial_the_long_way_round_from_350_to_370() {
 #[test]
 fn serial_firmware_wraps_a_raw_370_itself() {
     // A host that does not limit (the paper's host sent 370): the firmware wraps.
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     let mut raw = serialport::new(&emu.path, 115_200)
         .timeout(Duration::from_millis(20))
         .open()
@@ -178,7 +178,7 @@ fn serial_firmware_wraps_a_raw_370_itself() {
 
 #[test]
 fn serial_garbage_and_partial_lines_are_survived() {
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     let mut t = open(&emu.path);
     t.state().unwrap();
     emu.faults.garbage_bursts.store(10, Ordering::SeqCst);
@@ -200,7 +200,7 @@ fn serial_garbage_and_partial_lines_are_survived() {
 
 #[test]
 fn serial_a_silent_device_times_out_within_the_deadline() {
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     let mut t = open(&emu.path);
     t.state().unwrap();
     emu.faults.silent.store(true, Ordering::SeqCst);
@@ -233,7 +233,7 @@ fn serial_a_silent_device_times_out_within_the_deadline() {
 
 #[test]
 fn serial_persistent_garbage_is_a_protocol_error() {
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     emu.faults.garbage_only.store(true, Ordering::SeqCst);
     let mut t = open(&emu.path);
     let err = t.state().unwrap_err();
@@ -250,7 +250,7 @@ fn serial_persistent_garbage_is_a_protocol_error() {
 
 #[test]
 fn serial_a_vanished_port_is_disconnected_then_reconnects_to_a_new_one() {
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     let mut t = open(&emu.path);
     t.state().unwrap();
     emu.faults.vanish.store(true, Ordering::SeqCst);
@@ -274,7 +274,7 @@ fn serial_a_vanished_port_is_disconnected_then_reconnects_to_a_new_one() {
     assert!(matches!(t.state(), Err(TurretError::Disconnected { .. })));
     // The old path is gone: reconnecting there is an error, not a panic.
     assert!(t.reconnect().is_err());
-    let emu = Emulator::start();
+    let emu = Emulator::start().unwrap();
     t.reconnect_to(emu.path.clone()).unwrap();
     assert!(t.is_connected());
     t.command(45.0 * DEG, 0.0).unwrap();
