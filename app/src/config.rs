@@ -194,6 +194,10 @@ pub struct Config {
     /// Where bundles are found by name (`--map NAME`) and saved (`plan --store`).
     #[serde(default = "default_map_store")]
     pub map_store: StoreConfig,
+    /// The mapping robot's drive base (`waymark follow`; `backend = "sim"` by default).
+    pub base: waymark_backends::base::BaseConfig,
+    /// The path follower of `waymark follow` (pure pursuit).
+    pub follow: waymark_maps::pursuit::PursuitConfig,
 }
 
 /// The default map store: the `dir` store in `$XDG_DATA_HOME/waymark/maps` (else
@@ -227,6 +231,8 @@ impl Default for Config {
             placement: PlacementConfig::default(),
             voice: VoiceSection::default(),
             map_store: default_map_store(),
+            base: waymark_backends::base::BaseConfig::default(),
+            follow: waymark_maps::pursuit::PursuitConfig::default(),
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod demo;
 pub mod detect_cmd;
 pub mod eval_cmd;
 pub mod files;
+pub mod follow_cmd;
 pub mod guide;
 pub mod guide_live;
 pub mod listen_cmd;

@@ -3,7 +3,7 @@
 //! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
 //! every device (real or simulated) in `waymark-backends`.
 
-use waymark::{config, demo, eval_cmd, guide, listen_cmd, map_cmd, plan, sweep};
+use waymark::{config, demo, eval_cmd, follow_cmd, guide, listen_cmd, map_cmd, plan, sweep};
 
 #[cfg(feature = "opencv")]
 use waymark::detect_cmd;
@@ -55,6 +55,14 @@ enum Command {
     /// (pocketsphinx and espeak-ng in a `full` build); `[voice]` in the config picks
     /// others (vosk with a model, tts through speech-dispatcher).
     Guide(guide::GuideArgs),
+
+    /// Drive the robot along a planned route with the pure pursuit follower (1 m
+    /// look-ahead) on the marker poses, and report the cross-track error: the paper's
+    /// path-following check.
+    ///
+    /// `--from` is where the robot starts, `--to` where it goes. The base is `[base]`
+    /// (sim by default), the localizer `[localizer]`, the follower `[follow]`.
+    Follow(follow_cmd::FollowArgs),
 
     /// What the recognizer hears in recordings and what the dialog would do with it: for
     /// bringing up a rig's microphone and for scoring speech recognition.
@@ -143,6 +151,7 @@ fn main() -> ExitCode {
             guide::run(&cfg, &args)
         }
         Command::Plan(args) => plan::run(&cfg, &args),
+        Command::Follow(args) => follow_cmd::run(&cfg, &args),
         Command::Sweep(args) => sweep::run(&cfg, &args),
         Command::Map(args) => map_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),

@@ -37,6 +37,7 @@
 //! `tracing` and never installs a subscriber.
 #![deny(missing_docs)]
 
+pub mod base;
 pub mod camera;
 pub mod laser;
 pub mod localizer;

@@ -26,6 +26,7 @@ pub mod placement;
 pub mod planner;
 pub mod pointing;
 pub mod pose;
+pub mod pursuit;
 pub mod ros;
 pub mod route;
 pub mod scan;

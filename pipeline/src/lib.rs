@@ -16,6 +16,7 @@
 #![deny(missing_docs)]
 
 pub mod drive;
+pub mod follow;
 pub mod font;
 pub mod listen;
 pub mod metrics;

@@ -2,6 +2,8 @@
 //!
 //! Modules:
 //! - `demo`: the simulated walk from "take me to room 104" to arrival, and its safety.
+//! - `follow`: the robot's pure pursuit on the marker poses within the paper's 10 cm
+//!   cross-track RMS, on the demo and the Willow Garage office.
 //! - `guide`: spoken conversations through `waymark guide`'s loop (PocketSphinx in,
 //!   espeak-ng out): to arrival, every prompt recognised back; rejection; barge-in; bad
 //!   input (features `pocketsphinx` and `espeak`).
@@ -24,6 +26,7 @@
 //!   recordings (feature `pocketsphinx`).
 
 mod demo;
+mod follow;
 #[cfg(all(feature = "pocketsphinx", feature = "espeak"))]
 mod guide;
 mod mapping;
