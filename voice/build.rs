@@ -17,7 +17,21 @@ fn main() {
     if env::var_os("CARGO_FEATURE_POCKETSPHINX").is_some() {
         link_pocketsphinx();
     }
+    println!("cargo::rustc-check-cfg=cfg(waymark_lapack_first)");
     if env::var_os("CARGO_FEATURE_VOSK").is_some() {
+        // See src/lapack_first.rs: the system LAPACK and BLAS ahead of libvosk.
+        let dirs = [
+            "/usr/lib/x86_64-linux-gnu",
+            "/usr/lib/aarch64-linux-gnu",
+            "/usr/lib64",
+            "/usr/lib",
+        ];
+        if dirs.iter().any(|d| {
+            let d = std::path::Path::new(d);
+            d.join("liblapack.so.3").exists() && d.join("libblas.so.3").exists()
+        }) {
+            println!("cargo:rustc-cfg=waymark_lapack_first");
+        }
         match vosk_lib_dir() {
             Some(dir) => {
                 println!("cargo:rustc-link-search=native={dir}");

@@ -4,6 +4,8 @@
 //! tests can run them (`waymark::demo::simulate`). The commands are thin front-ends: the
 //! two pipelines (prepare a building, guide a person) are `waymark-pipeline`.
 
+#[cfg(feature = "opencv")]
+pub mod calibrate_cmd;
 pub mod config;
 pub mod conversations;
 pub mod demo;

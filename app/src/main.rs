@@ -6,7 +6,7 @@
 use waymark::{config, demo, eval_cmd, follow_cmd, guide, listen_cmd, map_cmd, plan, sweep};
 
 #[cfg(feature = "opencv")]
-use waymark::detect_cmd;
+use waymark::{calibrate_cmd, detect_cmd};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -119,6 +119,11 @@ enum Command {
     /// camera frame), else a short table. Needs a build with `--features opencv`.
     Detect(detect_cmd::DetectArgs),
 
+    /// The camera's intrinsics from photos of a printed chessboard: writes the OpenCV
+    /// YAML that `[localizer.camera] intrinsics` and `detect --camera` read, and prints
+    /// the RMS reprojection error. Needs a build with `--features opencv`.
+    Calibrate(calibrate_cmd::CalibrateArgs),
+
     /// The configuration file: check it, or print every key with its default.
     ///
     /// Without options, reads the file given with --config (or $WAYMARK_CONFIG), checks
@@ -157,6 +162,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval_cmd::run(&args),
         Command::Listen(args) => listen_cmd::run(&cfg, &args),
         Command::Detect(args) => detect_cmd::run(&args),
+        Command::Calibrate(args) => calibrate_cmd::run(&args),
         Command::Config(args) => config::run(&cfg, &args),
     });
     match result {
@@ -167,6 +173,23 @@ fn main() -> ExitCode {
             eprintln!("error: {err:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// `waymark calibrate` in a build without OpenCV: the command exists and says so.
+#[cfg(not(feature = "opencv"))]
+mod calibrate_cmd {
+    /// Whatever was given.
+    #[derive(clap::Args, Debug)]
+    pub struct CalibrateArgs {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, hide = true)]
+        _args: Vec<String>,
+    }
+
+    pub fn run(_: &CalibrateArgs) -> anyhow::Result<()> {
+        anyhow::bail!(
+            "waymark was built without the `opencv` feature; rebuild with `--features opencv`"
+        )
     }
 }
 

@@ -1,6 +1,8 @@
 //! End-to-end tests of waymark across crates, one binary (ripgrep's layout).
 //!
 //! Modules:
+//! - `calibrate`: `waymark calibrate` on rendered chessboard photos of a known camera,
+//!   and the folders it refuses (feature `opencv`).
 //! - `demo`: the simulated walk from "take me to room 104" to arrival, and its safety.
 //! - `follow`: the robot's pure pursuit on the marker poses within the paper's 10 cm
 //!   cross-track RMS, on the demo and the Willow Garage office.
@@ -25,6 +27,8 @@
 //!   from outside the grammar never moves the wearer; a conversation scored from
 //!   recordings (feature `pocketsphinx`).
 
+#[cfg(feature = "opencv")]
+mod calibrate;
 mod demo;
 mod follow;
 #[cfg(all(feature = "pocketsphinx", feature = "espeak"))]

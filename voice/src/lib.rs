@@ -37,6 +37,8 @@ pub mod prompt;
 
 pub mod asr;
 pub mod audio;
+#[cfg(all(feature = "vosk", waymark_lapack_first))]
+mod lapack_first;
 mod not_in_build;
 pub mod speech;
 pub mod vad;

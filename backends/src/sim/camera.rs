@@ -408,6 +408,94 @@ fn draw_face(
     Ok(())
 }
 
+/// A chessboard (`board`'s inner corners, one white square around the squares) as a
+/// pinhole camera without distortion sees it from `camera_from_board` (OpenCV axes; the
+/// board's frame has its first inner corner at the origin, x along a row, y down the
+/// columns, z into the board), on a mid-grey background: 4× supersampled and
+/// area-averaged, blur σ 0.5 px, grey noise σ 1 — the calibration images of a known
+/// camera (`vision::calibrate`).
+pub fn render_chessboard(
+    board: &crate::vision::calibrate::Board,
+    camera_from_board: &Pose3,
+    intrinsics: &Intrinsics,
+    width_px: u32,
+    height_px: u32,
+) -> Result<Mat, VisionError> {
+    const PX: i32 = 32;
+    const SS: i32 = 4;
+    let (cols, rows) = (board.cols as i32 + 1, board.rows as i32 + 1);
+    let mut texture = Mat::new_rows_cols_with_default(
+        (rows + 2) * PX,
+        (cols + 2) * PX,
+        core::CV_8UC1,
+        Scalar::all(235.0),
+    )
+    .map_err(cv("drawing the board"))?;
+    for j in 0..rows {
+        for i in 0..cols {
+            if (i + j) % 2 == 0 {
+                let r = Rect::new((i + 1) * PX, (j + 1) * PX, PX, PX);
+                imgproc::rectangle(&mut texture, r, Scalar::all(20.0), -1, imgproc::LINE_8, 0)
+                    .map_err(cv("drawing the board"))?;
+            }
+        }
+    }
+    let k = intrinsics.camera_matrix;
+    let ssf = f64::from(SS);
+    let k_ss = Matrix3::new(
+        ssf * k[(0, 0)],
+        0.0,
+        ssf * k[(0, 2)] + (ssf - 1.0) / 2.0,
+        0.0,
+        ssf * k[(1, 1)],
+        ssf * k[(1, 2)] + (ssf - 1.0) / 2.0,
+        0.0,
+        0.0,
+        1.0,
+    );
+    let r = camera_from_board.rotation.to_rotation_matrix();
+    let t = camera_from_board.translation.vector;
+    let rt = Matrix3::from_columns(&[
+        r.matrix().column(0).into_owned(),
+        r.matrix().column(1).into_owned(),
+        t,
+    ]);
+    // Texel centres at integers; the first inner corner at 2 squares in, less half a
+    // texel.
+    let s = board.square_m / f64::from(PX);
+    let o = (0.5 - 2.0 * f64::from(PX)) * s;
+    let a = Matrix3::new(s, 0.0, o, 0.0, s, o, 0.0, 0.0, 1.0);
+    let hom = k_ss * rt * a;
+    let rows_h: Vec<[f64; 3]> = (0..3)
+        .map(|i| [hom[(i, 0)], hom[(i, 1)], hom[(i, 2)]])
+        .collect();
+    let h_mat = Mat::from_slice_2d(&rows_h).map_err(cv("building the homography"))?;
+    let (w, h) = (width_px as i32, height_px as i32);
+    let mut hi = Mat::default();
+    imgproc::warp_perspective(
+        &texture,
+        &mut hi,
+        &h_mat,
+        Size::new(w * SS, h * SS),
+        imgproc::INTER_LINEAR,
+        core::BORDER_CONSTANT,
+        Scalar::all(110.0),
+    )
+    .map_err(cv("warping the board"))?;
+    let mut lo = Mat::default();
+    imgproc::resize(&hi, &mut lo, Size::new(w, h), 0.0, 0.0, imgproc::INTER_AREA)
+        .map_err(cv("downscaling the board"))?;
+    finish(
+        lo,
+        &RenderConfig {
+            width_px,
+            height_px,
+            noise_sigma: 1.0,
+            ..RenderConfig::default()
+        },
+    )
+}
+
 /// Exposure, blur, noise and conversion to 8 bits.
 fn finish(frame: Mat, cfg: &RenderConfig) -> Result<Mat, VisionError> {
     let mut img = Mat::default();

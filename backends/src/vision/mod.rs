@@ -7,6 +7,7 @@
 //! |---|---|
 //! | [`detect`] | the [`Detector`]: ArUco detection, corner refinement scaled to the marker, optional ArUco3 fast mode and region-of-interest tracking (with the full frame searched on a schedule), IPPE pose with both solutions |
 //! | [`intrinsics`] | [`Intrinsics`] read from OpenCV FileStorage (YAML or XML) |
+//! | [`calibrate`] | camera calibration from chessboard images: the intrinsics file (`waymark calibrate`) |
 //! | [`dictionary`] | [`Dictionary`] names as OpenCV spells them |
 //! | [`mosse`] | [`mosse::MosseBridge`]: a MOSSE tracker that bridges the frames in which detection misses the marker |
 //!
@@ -16,6 +17,7 @@
 //! This is OpenCV 4.6's contrib `aruco` API (Debian 12). OpenCV 4.7+ moved detection to
 //! `objdetect::ArucoDetector`; only [`detect`] would change.
 
+pub mod calibrate;
 pub mod detect;
 pub mod dictionary;
 pub mod intrinsics;
