@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Runs every check and every test of waymark, exactly as CI does.
 #
-#   scripts/test.sh            # fmt, clippy (default and all features), tests, docs, demo
+#   scripts/test.sh            # fmt, clippy (default and all features), tests, the .deb, docs, demo
 #
 # It installs what the tests need when it is missing (Debian packages, via apt-get, as
 # root or with sudo). Build products go to $CARGO_TARGET_DIR (default:
@@ -85,6 +85,12 @@ cargo test --workspace --locked
 
 step "tests (all features)"
 cargo test --workspace --all-features --locked
+
+step "Debian package (cargo-deb, the test build's profile) and its contents"
+# The release package is `scripts/build-deb.sh`; CI builds it from the dev profile to
+# reuse the test build, and checks what it installs.
+deb="$(PROFILE=dev scripts/build-deb.sh | tail -n 1)"
+scripts/check-deb.sh "$deb"
 
 step "docs"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
