@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use waymark_backends::OpenContext;
-use waymark_backends::camera::{Camera, CameraConfig, SimCameraConfig};
+use waymark_backends::camera::{CameraConfig, SimCameraConfig};
 use waymark_backends::localizer::LocalizerConfig;
 use waymark_backends::sim::{Body, SimContext};
 use waymark_maps::pose::pose2;
