@@ -187,6 +187,16 @@ pub trait Camera: Send {
 
     /// The next frame; blocks at most the stall timeout.
     fn grab(&mut self) -> Result<Frame, CameraError>;
+
+    /// Now on the clock the camera stamps its frames with, seconds, when that is a clock
+    /// of its own (a live device stamps by the host clock from when it was opened);
+    /// `None` when the stamps are already on the run's clock (the rendered camera) or
+    /// are a recording's own (files). The localizer moves a live camera's stamps onto
+    /// the run's clock with it: a frame `clock_s() − stamp_s` old was measured that long
+    /// before the poll.
+    fn clock_s(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Why a camera gave no frame.

@@ -156,6 +156,8 @@ pub struct OpenCvCamera {
     name: String,
     shared: Arc<Shared>,
     stall_timeout: Duration,
+    /// The origin of a live device's stamps (`None` for files and image sequences).
+    host_origin: Option<Instant>,
 }
 
 impl OpenCvCamera {
@@ -248,12 +250,16 @@ impl OpenCvCamera {
             };
             Stamp::Rate(fps)
         };
-        Self::spawn(
+        let mut camera = Self::spawn(
             name,
             Box::new(CvReader { cap, live }),
             stamp,
             config.stall_timeout_s,
-        )
+        )?;
+        if let Stamp::Host(origin) = stamp {
+            camera.host_origin = Some(origin);
+        }
+        Ok(camera)
     }
 
     /// Runs any blocking reader behind the stall detection (tests use a reader that
@@ -347,6 +353,7 @@ impl OpenCvCamera {
             name,
             shared,
             stall_timeout: Duration::from_secs_f64(stall_timeout_s),
+            host_origin: None,
         })
     }
 }
@@ -363,6 +370,10 @@ pub(crate) enum Stamp {
 impl Camera for OpenCvCamera {
     fn name(&self) -> &str {
         &self.name
+    }
+
+    fn clock_s(&self) -> Option<f64> {
+        self.host_origin.map(|o| o.elapsed().as_secs_f64())
     }
 
     fn grab(&mut self) -> Result<Frame, CameraError> {

@@ -470,9 +470,14 @@ mod real {
                 let mut g = h.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
                 *g = (state.pan_rad, state.tilt_rad);
             }
-            let Some(frame) = self.grab(now_s)? else {
+            let Some(mut frame) = self.grab(now_s)? else {
                 return Ok(None);
             };
+            if let Some(camera_now) = self.camera.clock_s() {
+                // A live camera's host-clock stamp, onto the run's clock: as old at this
+                // poll as it is on the camera's clock.
+                frame.stamp_s = now_s - (camera_now - frame.stamp_s).max(0.0);
+            }
             let image = frame.image.to_mat()?;
             let detections = self.detector.detect(&image)?;
             self.stats.frames += 1;
@@ -655,6 +660,79 @@ mod tests {
             }
             Ok(frame)
         }
+    }
+
+    /// A live camera: stamps on a host clock of its own, 100 s ahead of the run's.
+    struct HostClock {
+        inner: SimCamera,
+        body: crate::sim::SharedBody,
+    }
+
+    const HOST_AHEAD_S: f64 = 100.0;
+
+    impl Camera for HostClock {
+        fn name(&self) -> &str {
+            "host-clock sim camera"
+        }
+        fn grab(&mut self) -> Result<Frame, CameraError> {
+            let mut frame = self.inner.grab()?;
+            frame.stamp_s += HOST_AHEAD_S;
+            Ok(frame)
+        }
+        fn clock_s(&self) -> Option<f64> {
+            Some(self.body.get().stamp_s + HOST_AHEAD_S)
+        }
+    }
+
+    #[test]
+    fn a_live_cameras_stamps_are_moved_onto_the_runs_clock() {
+        let ctx = SimContext::demo();
+        ctx.body.set(Body {
+            pose: pose2(3.0, 1.075, 0.0),
+            stamp_s: 0.0,
+        });
+        let rig = helmet();
+        let intrinsics = Intrinsics::pinhole(1400.0, 1400.0, 959.5, 539.5);
+        let pan_tilt: SharedPanTilt = Arc::new(Mutex::new((0.0, 0.0)));
+        let camera = HostClock {
+            inner: SimCamera::new(
+                ctx.clone(),
+                rig,
+                Arc::clone(&pan_tilt),
+                intrinsics.clone(),
+                RenderConfig::default(),
+            ),
+            body: ctx.body.clone(),
+        };
+        let markers = ctx.world.markers.clone();
+        let detector_cfg =
+            DetectorConfig::new(markers.dictionary.parse().unwrap(), markers.marker_length_m);
+        let detector = Detector::new(detector_cfg, &intrinsics).unwrap();
+        let turret = SimTurret::new(ctx.clone(), SimTurretConfig::default()).unwrap();
+        let tracker = MarkerTracker::new(markers, rig, TrackerConfig::default());
+        let mut loc = ArucoLocalizer::new(
+            Box::new(camera),
+            Box::new(turret),
+            detector,
+            &intrinsics,
+            tracker,
+            rig,
+            Some(pan_tilt),
+        );
+        let mut poses = 0;
+        for i in 1..=15 {
+            let t = f64::from(i) / 15.0;
+            ctx.body.set(Body {
+                pose: pose2(3.0 + t, 1.075, 0.0),
+                stamp_s: t,
+            });
+            if let Some(p) = loc.poll(t).unwrap() {
+                // Without the move every pose would be 100 s in the future and dropped.
+                assert!((p.stamp_s - t).abs() < 1e-6, "stamp {} at {t}", p.stamp_s);
+                poses += 1;
+            }
+        }
+        assert!(poses >= 10, "{poses} poses");
     }
 
     fn helmet() -> RigGeometry {
