@@ -730,15 +730,18 @@ impl Dialog {
         } else if working && known {
             self.device_faults.retain(|d| *d != device);
             self.emit(Prompt::DeviceWorking { device }, out);
-            if self.device_faults.is_empty() && self.needs_pose() {
-                // The wearer already stands still: a quiet search, whose later prompts
-                // start again from the beginning; the next fresh pose says "Marker
-                // found." and the current instruction.
-                self.searching = true;
-                self.search_since_s = self.now_s;
+            if self.device_faults.is_empty() {
                 self.search_turn_asked = false;
                 self.search_gave_up = false;
-                out.push(Action::PointTurret(TurretRequest::Sweep));
+                self.search_since_s = self.now_s;
+                // Guiding: the wearer already stands still, so a quiet search, whose
+                // later prompts start again from the beginning; the next fresh pose says
+                // "Marker found." and the current instruction. Not guiding: nothing to
+                // find.
+                self.searching = self.needs_pose();
+                if self.searching {
+                    out.push(Action::PointTurret(TurretRequest::Sweep));
+                }
             }
         }
     }

@@ -744,14 +744,24 @@ fn a_device_fault_is_said_once_no_pose_is_guided_on_and_guidance_resumes_when_it
         s(&["Marker found.", "[track]", "Go straight, about 6 metres."])
     );
     // The turret's own words.
-    let turret = Event::Device {
+    let turret = |working| Event::Device {
         device: Device::Turret,
-        working: false,
+        working,
     };
     assert_eq!(
-        sc.ev(turret),
+        sc.ev(turret(false)),
         s(&["The camera turret has stopped. Please stand still."])
     );
+    // Not guiding: a fault and its recovery are said, and the next pose says nothing.
+    let mut sc = Script::new(expert());
+    sc.ev(Event::Start);
+    sc.pose(3.0, 0.0, NORTH, 0.1);
+    assert_eq!(
+        sc.ev(turret(false)),
+        s(&["The camera turret has stopped. Please stand still."])
+    );
+    assert_eq!(sc.ev(turret(true)), s(&["Camera turret working again."]));
+    assert_eq!(sc.pose(3.0, 0.0, NORTH, 0.5), s(&[]));
 }
 
 #[test]
