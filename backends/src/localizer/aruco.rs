@@ -684,6 +684,42 @@ mod tests {
         }
     }
 
+    /// The aruco localizer on the rendered camera of `ctx` (wrapped by `camera`), the
+    /// helmet rig, the sim turret and the demo's markers.
+    #[allow(clippy::unwrap_used)] // test set-up: any failure is the test's
+    fn on_the_helmet(
+        ctx: &SimContext,
+        roi: Option<RoiConfig>,
+        camera: impl FnOnce(SimCamera) -> Box<dyn Camera>,
+    ) -> ArucoLocalizer {
+        let rig = helmet();
+        let intrinsics = Intrinsics::pinhole(1400.0, 1400.0, 959.5, 539.5);
+        let pan_tilt: SharedPanTilt = Arc::new(Mutex::new((0.0, 0.0)));
+        let sim_camera = SimCamera::new(
+            ctx.clone(),
+            rig,
+            Arc::clone(&pan_tilt),
+            intrinsics.clone(),
+            RenderConfig::default(),
+        );
+        let markers = ctx.world.markers.clone();
+        let mut detector_cfg =
+            DetectorConfig::new(markers.dictionary.parse().unwrap(), markers.marker_length_m);
+        detector_cfg.roi = roi;
+        let detector = Detector::new(detector_cfg, &intrinsics).unwrap();
+        let turret = SimTurret::new(ctx.clone(), SimTurretConfig::default()).unwrap();
+        let tracker = MarkerTracker::new(markers, rig, TrackerConfig::default());
+        ArucoLocalizer::new(
+            camera(sim_camera),
+            Box::new(turret),
+            detector,
+            &intrinsics,
+            tracker,
+            rig,
+            Some(pan_tilt),
+        )
+    }
+
     #[test]
     fn a_live_cameras_stamps_are_moved_onto_the_runs_clock() {
         let ctx = SimContext::demo();
@@ -691,34 +727,8 @@ mod tests {
             pose: pose2(3.0, 1.075, 0.0),
             stamp_s: 0.0,
         });
-        let rig = helmet();
-        let intrinsics = Intrinsics::pinhole(1400.0, 1400.0, 959.5, 539.5);
-        let pan_tilt: SharedPanTilt = Arc::new(Mutex::new((0.0, 0.0)));
-        let camera = HostClock {
-            inner: SimCamera::new(
-                ctx.clone(),
-                rig,
-                Arc::clone(&pan_tilt),
-                intrinsics.clone(),
-                RenderConfig::default(),
-            ),
-            body: ctx.body.clone(),
-        };
-        let markers = ctx.world.markers.clone();
-        let detector_cfg =
-            DetectorConfig::new(markers.dictionary.parse().unwrap(), markers.marker_length_m);
-        let detector = Detector::new(detector_cfg, &intrinsics).unwrap();
-        let turret = SimTurret::new(ctx.clone(), SimTurretConfig::default()).unwrap();
-        let tracker = MarkerTracker::new(markers, rig, TrackerConfig::default());
-        let mut loc = ArucoLocalizer::new(
-            Box::new(camera),
-            Box::new(turret),
-            detector,
-            &intrinsics,
-            tracker,
-            rig,
-            Some(pan_tilt),
-        );
+        let body = ctx.body.clone();
+        let mut loc = on_the_helmet(&ctx, None, |inner| Box::new(HostClock { inner, body }));
         let mut poses = 0;
         for i in 1..=15 {
             let t = f64::from(i) / 15.0;
@@ -763,36 +773,13 @@ mod tests {
             pose: pose2(x0, y, 0.0),
             stamp_s: 0.0,
         });
-        let rig = helmet();
-        let intrinsics = Intrinsics::pinhole(1400.0, 1400.0, 959.5, 539.5);
-        let pan_tilt: SharedPanTilt = Arc::new(Mutex::new((0.0, 0.0)));
-        let camera = Covered {
-            inner: SimCamera::new(
-                ctx.clone(),
-                rig,
-                Arc::clone(&pan_tilt),
-                intrinsics.clone(),
-                RenderConfig::default(),
-            ),
-            from_s: cover_from,
-            to_s: cover_to,
-        };
-        let markers = ctx.world.markers.clone();
-        let mut detector_cfg =
-            DetectorConfig::new(markers.dictionary.parse().unwrap(), markers.marker_length_m);
-        detector_cfg.roi = Some(RoiConfig::default());
-        let detector = Detector::new(detector_cfg, &intrinsics).unwrap();
-        let turret = SimTurret::new(ctx.clone(), SimTurretConfig::default()).unwrap();
-        let tracker = MarkerTracker::new(markers, rig, TrackerConfig::default());
-        let mut loc = ArucoLocalizer::new(
-            Box::new(camera),
-            Box::new(turret),
-            detector,
-            &intrinsics,
-            tracker,
-            rig,
-            Some(pan_tilt),
-        );
+        let mut loc = on_the_helmet(&ctx, Some(RoiConfig::default()), |inner| {
+            Box::new(Covered {
+                inner,
+                from_s: cover_from,
+                to_s: cover_to,
+            })
+        });
         let dt = 1.0 / 15.0;
         let mut errors = Vec::new();
         let mut heading_errors = Vec::new();
