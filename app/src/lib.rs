@@ -20,5 +20,6 @@ pub mod listen_cmd;
 pub mod map_cmd;
 pub mod map_sim;
 pub mod plan;
+pub mod rig_check;
 pub mod site;
 pub mod sweep;

@@ -3,7 +3,9 @@
 //! Wiring only: every algorithm lives in `waymark-maps`, every word in `waymark-voice`,
 //! every device (real or simulated) in `waymark-backends`.
 
-use waymark::{config, demo, eval_cmd, follow_cmd, guide, listen_cmd, map_cmd, plan, sweep};
+use waymark::{
+    config, demo, eval_cmd, follow_cmd, guide, listen_cmd, map_cmd, plan, rig_check, sweep,
+};
 
 #[cfg(feature = "opencv")]
 use waymark::{calibrate_cmd, detect_cmd};
@@ -55,6 +57,11 @@ enum Command {
     /// (pocketsphinx and espeak-ng in a `full` build); `[voice]` in the config picks
     /// others (vosk with a model, tts through speech-dispatcher).
     Guide(guide::GuideArgs),
+
+    /// The rig: `waymark rig check` lists the devices with the configured ones marked,
+    /// sweeps the turret, plays a test prompt, records the microphone and reports the
+    /// markers in view. Every failure says what to check; exits 1 when one failed.
+    Rig(rig_check::RigArgs),
 
     /// Drive the robot along a planned route with the pure pursuit follower (1 m
     /// look-ahead) on the marker poses, and report the cross-track error: the paper's
@@ -157,6 +164,7 @@ fn main() -> ExitCode {
         }
         Command::Plan(args) => plan::run(&cfg, &args),
         Command::Follow(args) => follow_cmd::run(&cfg, &args),
+        Command::Rig(args) => rig_check::run(&cfg, &args),
         Command::Sweep(args) => sweep::run(&cfg, &args),
         Command::Map(args) => map_cmd::run(&args),
         Command::Eval(args) => eval_cmd::run(&args),

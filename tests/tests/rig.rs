@@ -232,3 +232,86 @@ fn the_turrets_port_vanishing_and_coming_back_is_said_and_guidance_resumes() -> 
     );
     Ok(())
 }
+
+/// `waymark rig check` on the rig-sim: the emulated turret sweeps and reports, the
+/// rendered camera sees markers from the demo's start, the speaker says its prompt; a
+/// missing turret port fails with what to check, and the other steps still run.
+#[test]
+fn rig_check_sweeps_the_turret_finds_markers_and_says_what_to_check_when_a_device_is_missing() -> R
+{
+    use waymark::rig_check::{CheckArgs, Outcome, check};
+    use waymark::site::SiteArgs;
+    let args = CheckArgs {
+        site: SiteArgs::default(),
+        record_s: 0.5,
+    };
+    let text_speaker = ("backend = \"espeak\"", "backend = \"text\"");
+    let steps = check(&rig_sim(&[text_speaker])?, &args)?;
+    for s in &steps {
+        println!("{:?} {}: {:#?}", s.outcome, s.name, s.lines);
+    }
+    let step = |name: &str| steps.iter().find(|s| s.name == name).ok_or("no step");
+    let turret = step("turret")?;
+    assert_eq!(turret.outcome, Outcome::Passed);
+    assert_eq!(
+        turret
+            .lines
+            .iter()
+            .filter(|l| l.contains("reached"))
+            .count(),
+        4,
+        "{:?}",
+        turret.lines
+    );
+    let markers = step("markers")?;
+    assert_eq!(markers.outcome, Outcome::Passed, "{:?}", markers.lines);
+    assert!(
+        markers.lines[0].starts_with("in view: marker "),
+        "{:?}",
+        markers.lines
+    );
+    assert_eq!(step("speaker")?.outcome, Outcome::Passed);
+    assert_eq!(step("devices")?.outcome, Outcome::Passed);
+    // The microphone: this machine may have none; then the step says what to check.
+    let mic = step("microphone")?;
+    if mic.outcome == Outcome::Failed {
+        assert!(
+            mic.lines
+                .iter()
+                .any(|l| l.contains("check [voice.audio] input")),
+            "{:?}",
+            mic.lines
+        );
+    }
+    // A turret port that is not there.
+    let cfg = rig_sim(&[
+        text_speaker,
+        ("emulator = true", "port = \"/dev/waymark-nonexistent\""),
+    ])?;
+    let steps = check(&cfg, &args)?;
+    let step = |name: &str| steps.iter().find(|s| s.name == name).ok_or("no step");
+    let turret = step("turret")?;
+    assert_eq!(turret.outcome, Outcome::Failed);
+    assert!(
+        turret
+            .lines
+            .iter()
+            .any(|l| l.contains("/dev/waymark-nonexistent")
+                && l.contains("check [localizer.turret]")),
+        "{:?}",
+        turret.lines
+    );
+    let devices = step("devices")?;
+    assert_eq!(devices.outcome, Outcome::Failed);
+    assert!(
+        devices
+            .lines
+            .iter()
+            .any(|l| l.contains("the turret's port /dev/waymark-nonexistent is not there")),
+        "{:?}",
+        devices.lines
+    );
+    // The other steps still ran.
+    assert_eq!(step("markers")?.outcome, Outcome::Passed);
+    Ok(())
+}
