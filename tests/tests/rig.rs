@@ -36,13 +36,14 @@ fn rig_sim(edits: &[(&str, &str)]) -> R<Config> {
 }
 
 /// `waymark guide --config rig-sim --voice wav --input conversation-104.wav` on the demo
-/// building.
-fn run(cfg: &Config, dir: &Path) -> R<GuideRun> {
-    let args = GuideArgs {
+/// building, from its default start or `--from`.
+fn run(cfg: &Config, dir: &Path, from: Option<&str>) -> R<GuideRun> {
+    let mut args = GuideArgs {
         out: dir.to_path_buf(),
         max_time_s: 150.0,
         ..GuideArgs::default()
     };
+    args.site.from = from.map(str::to_owned);
     let pcm = audio::wav::read_16k(&repo("tests/fixtures/wav/conversation-104.wav"))?;
     let synth = cfg.voice.speaker.synthesizer()?.open()?;
     Ok(guide::run_wav(cfg, &args, pcm, None, synth)?)
@@ -79,7 +80,7 @@ fn the_rig_sim_guides_a_spoken_conversation_to_arrival_on_the_rigs_own_code_path
     let dir = tempfile::tempdir()?;
     let cfg = rig_sim(&[])?;
     let started = Instant::now();
-    let run = run(&cfg, dir.path())?;
+    let run = run(&cfg, dir.path(), None)?;
     print(&run);
     let j = &run.walk.journey;
     let wall_s = started.elapsed().as_secs_f64();
@@ -125,11 +126,13 @@ fn the_rig_sim_guides_a_spoken_conversation_to_arrival_on_the_rigs_own_code_path
 #[test]
 fn the_camera_stalling_for_3_s_mid_walk_stops_the_wearer_within_1_s_and_guidance_resumes() -> R {
     let dir = tempfile::tempdir()?;
-    // The conversation ends by about 12 s; at 25 s the wearer walks the corridor.
-    let (from_s, to_s) = (25.0, 28.0);
+    // From room 101 the walk to room 104 is one straight stretch of the corridor (no
+    // corner to lose the marker at): "Go straight, about 5 metres." at about 12 s, arrival
+    // at about 17 s without the stall.
+    let (from_s, to_s) = (12.5, 15.5);
     let stalls = format!("stalls = [[{from_s}, {to_s}]]");
     let cfg = rig_sim(&[("stalls = []", &stalls)])?;
-    let run = run(&cfg, dir.path())?;
+    let run = run(&cfg, dir.path(), Some("Room 101"))?;
     print(&run);
     let j = &run.walk.journey;
     let stopped = said_at(j, "The camera has stopped. Please stand still.")
@@ -181,7 +184,9 @@ fn the_turrets_port_vanishing_and_coming_back_is_said_and_guidance_resumes() -> 
     std::os::unix::fs::symlink(&first.path, &link)?;
     let port = format!("port = \"{}\"", link.display());
     let cfg = rig_sim(&[("emulator = true", &port)])?;
-    let (vanish_s, back_s) = (25.0, 28.0);
+    // From room 101 (one straight stretch, as for the camera): the wearer sets off at about
+    // 12 s on the run's clock, which starts about a second after this test's clock.
+    let (vanish_s, back_s) = (13.0, 16.0);
     let swapper = {
         let link = link.clone();
         std::thread::Builder::new()
@@ -202,7 +207,7 @@ fn the_turrets_port_vanishing_and_coming_back_is_said_and_guidance_resumes() -> 
                 Ok(second)
             })?
     };
-    let run = run(&cfg, dir.path())?;
+    let run = run(&cfg, dir.path(), Some("Room 101"))?;
     print(&run);
     let second = swapper.join().map_err(|_| "the swapper panicked")??;
     let j = &run.walk.journey;
