@@ -42,6 +42,7 @@ pub mod camera;
 pub mod laser;
 pub mod localizer;
 pub mod open;
+mod serial_port;
 pub mod sim;
 pub mod store;
 pub mod tracker;

@@ -127,11 +127,7 @@ impl SerialBase {
 
     fn io_error(&self, source: io::Error) -> BaseError {
         let port = self.config.port.clone();
-        if matches!(
-            source.kind(),
-            io::ErrorKind::BrokenPipe | io::ErrorKind::UnexpectedEof
-        ) || matches!(source.raw_os_error(), Some(5 | 6 | 19))
-        {
+        if crate::serial_port::is_disconnect(&source) {
             BaseError::Disconnected { port, source }
         } else {
             BaseError::Io { port, source }

@@ -35,6 +35,7 @@
 //!   [`HokuyoLaser::reconnect_to`] opens another path — a USB adapter that comes back
 //!   under a new name, or, in the tests, a new pseudo-terminal).
 
+use crate::serial_port::is_disconnect;
 use std::f64::consts::PI;
 use std::io::{self, Read, Write};
 use std::time::{Duration, Instant};
@@ -470,21 +471,6 @@ impl HokuyoLaser {
             }
         }
     }
-}
-
-/// True for I/O errors that mean the port is gone.
-fn is_disconnect(e: &io::Error) -> bool {
-    const EIO: i32 = 5;
-    const ENXIO: i32 = 6;
-    const ENODEV: i32 = 19;
-    matches!(
-        e.kind(),
-        io::ErrorKind::BrokenPipe
-            | io::ErrorKind::UnexpectedEof
-            | io::ErrorKind::NotConnected
-            | io::ErrorKind::ConnectionReset
-            | io::ErrorKind::ConnectionAborted
-    ) || matches!(e.raw_os_error(), Some(EIO | ENXIO | ENODEV))
 }
 
 /// True when the last byte of `line` is the checksum of the rest (or, for

@@ -49,6 +49,7 @@
 //! another one — a USB adapter that came back under a new name, or in the tests a new
 //! pseudo-terminal). After reconnecting the driver forgets its targets and reports.
 
+use crate::serial_port::is_disconnect;
 use std::io::{self, Read, Write};
 use std::time::{Duration, Instant};
 
@@ -447,21 +448,6 @@ fn finite(what: &str, v: f64) -> Result<(), TurretError> {
             reason: format!("{what} is {v}"),
         })
     }
-}
-
-/// True for I/O errors that mean the port is gone.
-fn is_disconnect(e: &io::Error) -> bool {
-    const EIO: i32 = 5;
-    const ENXIO: i32 = 6;
-    const ENODEV: i32 = 19;
-    matches!(
-        e.kind(),
-        io::ErrorKind::BrokenPipe
-            | io::ErrorKind::UnexpectedEof
-            | io::ErrorKind::NotConnected
-            | io::ErrorKind::ConnectionReset
-            | io::ErrorKind::ConnectionAborted
-    ) || matches!(e.raw_os_error(), Some(EIO | ENXIO | ENODEV))
 }
 
 impl Turret for SerialTurret {
