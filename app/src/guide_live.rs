@@ -23,6 +23,8 @@ mod live {
 
     use anyhow::Context;
     use waymark_voice::audio::cpal::{Microphone, MicrophoneOptions};
+    use waymark_voice::phrasing::Phraser;
+    use waymark_voice::prompt::Prompt;
     use waymark_voice::speech::{AudioOutput, Speaker};
 
     use waymark_pipeline::drive::{AudioSource, SpeakerMouth};
@@ -31,8 +33,12 @@ mod live {
     use crate::guide::{self, GuideArgs};
 
     /// A cpal microphone as an [`AudioSource`]: blocks until `n` samples have arrived.
+    /// A lost device (unplugged, its stream failed, or silent for `silent_limit`) is
+    /// opened again by name when the loop asks ([`AudioSource::reopen`]).
     struct MicSource {
-        mic: Microphone,
+        mic: Option<Microphone>,
+        device: Option<String>,
+        options: MicrophoneOptions,
         buffer: Vec<i16>,
         /// With no audio for this long the device is taken for gone.
         silent_limit: Duration,
@@ -43,9 +49,16 @@ mod live {
             &mut self,
             n: usize,
         ) -> Result<Option<Vec<i16>>, Box<dyn std::error::Error + Send + Sync>> {
+            let Some(mic) = self.mic.as_ref() else {
+                return Err("the microphone is not open".into());
+            };
             let mut waited = Instant::now();
             while self.buffer.len() < n {
-                match self.mic.recv_timeout(Duration::from_millis(200))? {
+                match mic
+                    .recv_timeout(Duration::from_millis(200))
+                    .inspect_err(|_| {
+                        self.buffer.clear();
+                    })? {
                     Some(chunk) => {
                         self.buffer.extend_from_slice(&chunk);
                         waited = Instant::now();
@@ -54,7 +67,7 @@ mod live {
                         return Err(format!(
                             "the microphone {} delivered no audio for {:.0} s; is it unplugged \
                              or used by another program?",
-                            self.mic.device_name(),
+                            mic.device_name(),
                             self.silent_limit.as_secs_f64()
                         )
                         .into());
@@ -64,27 +77,66 @@ mod live {
             }
             Ok(Some(self.buffer.drain(..n).collect()))
         }
+
+        fn reopen(&mut self) -> Option<Result<(), Box<dyn std::error::Error + Send + Sync>>> {
+            // Close the failed stream before opening the device again.
+            self.mic = None;
+            self.buffer.clear();
+            Some(
+                Microphone::open_with(self.device.as_deref(), &self.options)
+                    .map(|m| self.mic = Some(m))
+                    .map_err(Into::into),
+            )
+        }
+
+        fn idle(&mut self, n: usize) {
+            // The microphone is the loop's clock: without it, keep its pace.
+            std::thread::sleep(Duration::from_secs_f64(
+                n as f64 / f64::from(waymark_voice::audio::RATE_HZ),
+            ));
+        }
     }
 
     pub(super) fn run(cfg: &Config, args: &GuideArgs) -> anyhow::Result<()> {
         let paced = cfg.voice.audio.paced;
-        let mic = Microphone::open_with(
-            cfg.voice.audio.input.as_deref(),
-            &MicrophoneOptions {
-                paced,
-                ..MicrophoneOptions::default()
-            },
-        )
-        .context("cannot open the microphone")?;
-        let speaker: Box<dyn Speaker> = cfg
+        let mic_options = MicrophoneOptions {
+            paced,
+            ..MicrophoneOptions::default()
+        };
+        let mic = Microphone::open_with(cfg.voice.audio.input.as_deref(), &mic_options)
+            .context("cannot open the microphone")?;
+        let output = AudioOutput {
+            device: cfg.voice.audio.output.clone(),
+            paced,
+        };
+        let mut speaker: Box<dyn Speaker> = cfg
             .voice
             .speaker
-            .open(&AudioOutput {
-                device: cfg.voice.audio.output.clone(),
-                paced,
-            })
+            .open(&output)
             .context("cannot start speech output")?;
-        let site = args.site.load(cfg)?;
+        // The map first: an unreachable store is said once and asked again, so that a
+        // helmet switched on in a basement waits for its map instead of failing.
+        let phraser = Phraser::new(cfg.dialog.units, cfg.dialog.verbosity);
+        let mut say = |p: &Prompt| {
+            let words = waymark_voice::numbers::speakable(&phraser.say(p));
+            if let Err(e) = speaker.speak(&words) {
+                tracing::warn!("cannot say {words:?}: {e}");
+            }
+        };
+        let loaded = args.site.load_waiting(
+            cfg,
+            &mut say,
+            crate::site::MAP_RETRY_EVERY,
+            args.stop.as_deref(),
+        );
+        if loaded.is_err() {
+            // Let the words be heard before the program ends.
+            let until = Instant::now() + Duration::from_secs(6);
+            while speaker.is_speaking() && Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+        let site = loaded?;
         let recognizer = guide::open_recognizer(cfg, &site.bundle.destinations)?;
         let example = site
             .bundle
@@ -98,11 +150,17 @@ mod live {
             mic.device_name()
         )?;
         let source = MicSource {
-            mic,
+            mic: Some(mic),
+            device: cfg.voice.audio.input.clone(),
+            options: mic_options,
             buffer: Vec::new(),
             silent_limit: Duration::from_secs(5),
         };
-        let mut mouth = SpeakerMouth(speaker);
+        // A lost headset is opened again as it was configured; meanwhile the wearer is
+        // told nothing (nothing can be heard) and guidance holds.
+        let speaker_config = cfg.voice.speaker.clone();
+        let mut mouth =
+            SpeakerMouth::reopening(speaker, Box::new(move || speaker_config.open(&output)));
         std::fs::create_dir_all(&args.out)
             .with_context(|| format!("cannot create output folder {}", args.out.display()))?;
         let walk =

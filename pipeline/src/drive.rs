@@ -30,7 +30,7 @@ use waymark_backends::sim::walker::{Walker, WalkerCommand};
 use waymark_maps::pose::{Pose2, position};
 use waymark_maps::route::Route;
 use waymark_voice::asr::{AsrError, Heard, Recognizer};
-use waymark_voice::prompt::{Motion, Prompt};
+use waymark_voice::prompt::{Device, Motion, Prompt};
 use waymark_voice::vad::{Endpointer, VadEvent};
 
 use crate::session::{Input, NavigationSession, Output, Utterance};
@@ -62,7 +62,16 @@ pub enum DriveError {
     /// The speech output failed.
     #[error("the speech output failed")]
     Mouth(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// The speech output's device is gone and is being reopened ([`Mouth::lost`]): the
+    /// prompt was not said. Not an error of the run: the loop drops the prompt and tells
+    /// the session.
+    #[error("the loudspeaker is lost: {0}")]
+    MouthLost(String),
 }
+
+/// How often a lost audio device is opened again, seconds (as the localizer's camera
+/// and turret).
+pub const AUDIO_REOPEN_EVERY_S: f64 = 1.0;
 
 /// Where the wearer's words come from.
 pub trait Ears {
@@ -75,6 +84,12 @@ pub trait Ears {
 
     /// True once no more words will come (end of typed input): the loop ends.
     fn closed(&self) -> bool {
+        false
+    }
+
+    /// True while the ears' device is lost and being reopened: the wearer cannot be
+    /// heard (the loop tells the session, which stops movement prompts).
+    fn lost(&self) -> bool {
         false
     }
 }
@@ -96,6 +111,12 @@ pub trait Mouth {
     fn stop(&mut self, now_s: f64) -> Result<(), DriveError>;
     /// True while the prompt last started still plays at `now_s`.
     fn speaking(&mut self, now_s: f64) -> bool;
+
+    /// True while the output's device is lost; a mouth that can reopen its device
+    /// tries at `now_s` when it is time ([`AUDIO_REOPEN_EVERY_S`]). Called once per step.
+    fn lost(&mut self, _now_s: f64) -> bool {
+        false
+    }
 }
 
 /// A scripted wearer: answers given in order whenever waymark asks something (after a
@@ -222,6 +243,19 @@ pub trait AudioSource {
         &mut self,
         n: usize,
     ) -> Result<Option<Vec<i16>>, Box<dyn std::error::Error + Send + Sync>>;
+
+    /// Opens the device again after [`AudioSource::read`] failed. `None` (the default):
+    /// this source cannot be reopened (a file), so a read error ends the run; `Some(Ok)`:
+    /// audio flows again; `Some(Err)`: still gone, asked again every
+    /// [`AUDIO_REOPEN_EVERY_S`].
+    fn reopen(&mut self) -> Option<Result<(), Box<dyn std::error::Error + Send + Sync>>> {
+        None
+    }
+
+    /// Called instead of [`AudioSource::read`] while the device is lost, for the `n`
+    /// samples a step would have read: a live source, whose reads are the loop's clock,
+    /// waits that long so that the clock keeps the wall clock's pace.
+    fn idle(&mut self, _n: usize) {}
 }
 
 /// Audio in: the endpointer finds utterances, the recognizer decodes them while they are
@@ -232,6 +266,10 @@ pub struct AudioEars {
     recognizer: Box<dyn Recognizer>,
     in_utterance: bool,
     ended: bool,
+    /// Since when the device is lost, and when to try reopening it next.
+    lost: Option<(f64, f64)>,
+    /// The endpointer's settings, for a fresh one after a loss.
+    vad: waymark_voice::vad::VadConfig,
 }
 
 impl AudioEars {
@@ -242,21 +280,78 @@ impl AudioEars {
         recognizer: Box<dyn Recognizer>,
     ) -> Self {
         Self {
+            vad: endpointer.config().clone(),
             source,
             endpointer,
             recognizer,
             in_utterance: false,
             ended: false,
+            lost: None,
         }
+    }
+
+    /// The device failed at `now_s`: reopen at once; if that fails, it is lost.
+    fn on_read_error(
+        &mut self,
+        now_s: f64,
+        e: Box<dyn std::error::Error + Send + Sync>,
+    ) -> Result<(), DriveError> {
+        let Some(reopened) = self.source.reopen() else {
+            return Err(DriveError::Ears(e));
+        };
+        // What was being said is lost with the device: nothing half-heard is acted on.
+        if self.in_utterance {
+            let _ = self.recognizer.end();
+            self.in_utterance = false;
+        }
+        self.endpointer = Endpointer::new(self.vad.clone(), waymark_voice::audio::RATE_HZ);
+        match reopened {
+            Ok(()) => tracing::warn!("the microphone failed and was reopened at once: {e}"),
+            Err(again) => {
+                tracing::error!("the microphone is lost: {e} (reopening: {again})");
+                self.lost = Some((now_s, now_s + AUDIO_REOPEN_EVERY_S));
+            }
+        }
+        Ok(())
     }
 }
 
 impl Ears for AudioEars {
-    fn listen(&mut self, _now_s: f64, dt_s: f64) -> Result<Vec<Said>, DriveError> {
+    fn listen(&mut self, now_s: f64, dt_s: f64) -> Result<Vec<Said>, DriveError> {
         let n = (dt_s * f64::from(waymark_voice::audio::RATE_HZ)).round() as usize;
-        let Some(samples) = self.source.read(n).map_err(DriveError::Ears)? else {
-            self.ended = true;
-            return Ok(Vec::new());
+        if let Some((since, next)) = self.lost {
+            if now_s < next {
+                self.source.idle(n);
+                return Ok(Vec::new());
+            }
+            match self.source.reopen() {
+                Some(Ok(())) => {
+                    tracing::info!("the microphone works again after {:.1} s", now_s - since);
+                    self.lost = None;
+                }
+                Some(Err(e)) => {
+                    tracing::debug!("the microphone is still lost: {e}");
+                    self.lost = Some((since, now_s + AUDIO_REOPEN_EVERY_S));
+                    self.source.idle(n);
+                    return Ok(Vec::new());
+                }
+                None => {
+                    return Err(DriveError::Ears(
+                        "the audio source stopped offering to reopen".into(),
+                    ));
+                }
+            }
+        }
+        let samples = match self.source.read(n) {
+            Ok(Some(s)) => s,
+            Ok(None) => {
+                self.ended = true;
+                return Ok(Vec::new());
+            }
+            Err(e) => {
+                self.on_read_error(now_s, e)?;
+                return Ok(Vec::new());
+            }
         };
         let mut out = Vec::new();
         for ev in self.endpointer.push(&samples) {
@@ -297,6 +392,10 @@ impl Ears for AudioEars {
 
     fn closed(&self) -> bool {
         self.ended
+    }
+
+    fn lost(&self) -> bool {
+        self.lost.is_some()
     }
 }
 
@@ -349,25 +448,107 @@ impl Mouth for TextMouth {
     }
 }
 
+/// Opens a speaker again after its device was lost.
+pub type ReopenSpeaker = Box<
+    dyn FnMut()
+        -> Result<Box<dyn waymark_voice::speech::Speaker>, waymark_voice::speech::SpeakError>,
+>;
+
 /// A live speaker (speech-dispatcher, or cpal playback of a synthesizer): it knows when it
 /// has finished.
-pub struct SpeakerMouth(pub Box<dyn waymark_voice::speech::Speaker>);
+///
+/// With a way to reopen it ([`SpeakerMouth::reopening`]), a failure of the speaker
+/// ([`Speaker::check`](waymark_voice::speech::Speaker::check), or a prompt that cannot
+/// start) makes it *lost* rather than ending the run: prompts are dropped meanwhile and
+/// the speaker is opened again every [`AUDIO_REOPEN_EVERY_S`].
+pub struct SpeakerMouth {
+    speaker: Box<dyn waymark_voice::speech::Speaker>,
+    reopen: Option<ReopenSpeaker>,
+    /// Since when the speaker is lost, and when to try again.
+    lost: Option<(f64, f64)>,
+}
+
+impl SpeakerMouth {
+    /// A mouth on `speaker`; its failures end the run.
+    pub fn new(speaker: Box<dyn waymark_voice::speech::Speaker>) -> Self {
+        Self {
+            speaker,
+            reopen: None,
+            lost: None,
+        }
+    }
+
+    /// A mouth on `speaker` that reopens it with `reopen` when its device is lost.
+    pub fn reopening(
+        speaker: Box<dyn waymark_voice::speech::Speaker>,
+        reopen: ReopenSpeaker,
+    ) -> Self {
+        Self {
+            speaker,
+            reopen: Some(reopen),
+            lost: None,
+        }
+    }
+
+    fn lose(&mut self, now_s: f64, e: &dyn std::fmt::Display) {
+        tracing::error!("the loudspeaker is lost: {e}");
+        self.lost = Some((now_s, now_s + AUDIO_REOPEN_EVERY_S));
+    }
+}
 
 impl Mouth for SpeakerMouth {
-    fn start(&mut self, _now_s: f64, u: &Utterance) -> Result<Started, DriveError> {
-        self.0.adjust(u.voice);
-        self.0
-            .speak(&u.spoken)
-            .map_err(|e| DriveError::Mouth(Box::new(e)))?;
-        Ok(Started::default())
+    fn start(&mut self, now_s: f64, u: &Utterance) -> Result<Started, DriveError> {
+        if self.lost.is_some() {
+            return Err(DriveError::MouthLost("being reopened".into()));
+        }
+        self.speaker.adjust(u.voice);
+        match self.speaker.speak(&u.spoken) {
+            Ok(()) => Ok(Started::default()),
+            Err(e) if self.reopen.is_some() => {
+                self.lose(now_s, &e);
+                Err(DriveError::MouthLost(e.to_string()))
+            }
+            Err(e) => Err(DriveError::Mouth(Box::new(e))),
+        }
     }
 
     fn stop(&mut self, _now_s: f64) -> Result<(), DriveError> {
-        self.0.stop().map_err(|e| DriveError::Mouth(Box::new(e)))
+        if self.lost.is_some() {
+            return Ok(());
+        }
+        self.speaker
+            .stop()
+            .map_err(|e| DriveError::Mouth(Box::new(e)))
     }
 
     fn speaking(&mut self, _now_s: f64) -> bool {
-        self.0.is_speaking()
+        self.lost.is_none() && self.speaker.is_speaking()
+    }
+
+    fn lost(&mut self, now_s: f64) -> bool {
+        let Some(reopen) = self.reopen.as_mut() else {
+            return false;
+        };
+        match self.lost {
+            None => {
+                if let Err(e) = self.speaker.check() {
+                    self.lose(now_s, &e);
+                }
+            }
+            Some((since, next)) if now_s >= next => match reopen() {
+                Ok(s) => {
+                    tracing::info!("the loudspeaker works again after {:.1} s", now_s - since);
+                    self.speaker = s;
+                    self.lost = None;
+                }
+                Err(e) => {
+                    tracing::debug!("the loudspeaker is still lost: {e}");
+                    self.lost = Some((since, now_s + AUDIO_REOPEN_EVERY_S));
+                }
+            },
+            Some(_) => {}
+        }
+        self.lost.is_some()
     }
 }
 
@@ -614,14 +795,25 @@ struct Run<'a> {
     arrival_played: bool,
     /// (endpoint ms, compute ms so far, wall start) of the utterance waiting for a reply.
     pending_latency: Option<(f64, Instant)>,
-    /// The device the localizer reports as failed.
-    fault: Option<FaultyDevice>,
+    /// The devices that have failed and are not back, in the order they failed.
+    faults: Vec<Device>,
+    /// The mouth's device is lost (prompts are dropped, the walker hears nothing).
+    mouth_lost: bool,
 }
 
-fn spoken_device(d: FaultyDevice) -> waymark_voice::prompt::Device {
+fn spoken_device(d: FaultyDevice) -> Device {
     match d {
-        FaultyDevice::Turret => waymark_voice::prompt::Device::Turret,
-        _ => waymark_voice::prompt::Device::Camera,
+        FaultyDevice::Turret => Device::Turret,
+        _ => Device::Camera,
+    }
+}
+
+fn device_name(d: Device) -> &'static str {
+    match d {
+        Device::Turret => "turret",
+        Device::Microphone => "microphone",
+        Device::Speaker => "loudspeaker",
+        _ => "camera",
     }
 }
 
@@ -643,7 +835,27 @@ impl Run<'_> {
         for o in outputs {
             match o {
                 Output::Say(u) => {
-                    let started = self.d.mouth.start(now, &u)?;
+                    let started = if self.mouth_lost {
+                        Err(DriveError::MouthLost("being reopened".into()))
+                    } else {
+                        self.d.mouth.start(now, &u)
+                    };
+                    let started = match started {
+                        Ok(s) => s,
+                        Err(DriveError::MouthLost(why)) => {
+                            // Unheard: the walker does not obey it, and the session is
+                            // told at once (its prompts stop until the speaker is back).
+                            tracing::debug!("prompt not said, the loudspeaker is lost: {why}");
+                            self.mouth_lost = true;
+                            self.log(Entry::Dropped {
+                                t_s: now,
+                                text: u.text,
+                                reason: "the loudspeaker is lost",
+                            });
+                            continue;
+                        }
+                        Err(e) => return Err(e),
+                    };
                     if let Some((endpoint_ms, t0)) = self.pending_latency.take() {
                         self.j.latencies.push(Latency {
                             endpoint_ms,
@@ -705,44 +917,61 @@ impl Run<'_> {
         Ok(())
     }
 
-    /// Tells the session when the localizer's devices fail or work again.
+    /// Tells the session when a device fails or works again: the localizer's camera or
+    /// turret, the ears' microphone, the mouth's loudspeaker.
     fn device_changes(&mut self, now: f64) -> Result<(), DriveError> {
-        let fault = match self.d.localizer.status() {
-            LocalizerStatus::DeviceFault { device, .. } => Some(device),
-            _ => None,
-        };
-        if fault == self.fault {
-            return Ok(());
+        self.mouth_lost = self.d.mouth.lost(now);
+        let mut failed = Vec::new();
+        if let LocalizerStatus::DeviceFault { device, .. } = self.d.localizer.status() {
+            failed.push(spoken_device(device));
         }
-        if let Some(d) = self.fault.take() {
+        if self.d.ears.lost() {
+            failed.push(Device::Microphone);
+        }
+        if self.mouth_lost {
+            failed.push(Device::Speaker);
+        }
+        let back: Vec<Device> = self
+            .faults
+            .iter()
+            .copied()
+            .filter(|d| !failed.contains(d))
+            .collect();
+        let new: Vec<Device> = failed
+            .iter()
+            .copied()
+            .filter(|d| !self.faults.contains(d))
+            .collect();
+        self.faults.retain(|d| failed.contains(d));
+        for d in back {
             self.log(Entry::Note {
                 t_s: now,
-                text: format!("{d:?} working again").to_lowercase(),
+                text: format!("{} working again", device_name(d)),
             });
             let out = self.d.session.handle(
                 now,
                 Input::Device {
-                    device: spoken_device(d),
+                    device: d,
                     working: true,
                 },
             );
             self.act(out)?;
         }
-        if let Some(d) = fault {
+        for d in new {
+            self.faults.push(d);
             self.log(Entry::Note {
                 t_s: now,
-                text: format!("{d:?} stopped").to_lowercase(),
+                text: format!("{} stopped", device_name(d)),
             });
             let out = self.d.session.handle(
                 now,
                 Input::Device {
-                    device: spoken_device(d),
+                    device: d,
                     working: false,
                 },
             );
             self.act(out)?;
         }
-        self.fault = fault;
         Ok(())
     }
 
@@ -823,7 +1052,8 @@ impl Drive<'_> {
             arrival_playing: false,
             arrival_played: false,
             pending_latency: None,
-            fault: None,
+            faults: Vec::new(),
+            mouth_lost: false,
         };
         let out = r.d.session.handle(0.0, Input::Start);
         r.act(out)?;
@@ -888,4 +1118,136 @@ pub fn distance_to_goal(
         .iter()
         .find(|d| d.id == destination_id)
         .map(|d| (d.goal() - at).norm())
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+
+    use waymark_voice::speech::{SpeakError, Speaker, VoiceAdjust};
+
+    use super::*;
+
+    /// A speaker whose device is unplugged while `broken` is set.
+    struct Headset {
+        broken: Arc<AtomicBool>,
+        said: Arc<AtomicU32>,
+    }
+
+    impl Speaker for Headset {
+        fn name(&self) -> &str {
+            "headset"
+        }
+        fn speak(&mut self, _text: &str) -> Result<(), SpeakError> {
+            if self.broken.load(Ordering::SeqCst) {
+                return Err(SpeakError::speak("test", "unplugged"));
+            }
+            self.said.fetch_add(1, Ordering::SeqCst);
+            Ok(())
+        }
+        fn is_speaking(&mut self) -> bool {
+            false
+        }
+        fn stop(&mut self) -> Result<(), SpeakError> {
+            Ok(())
+        }
+        fn check(&mut self) -> Result<(), SpeakError> {
+            if self.broken.load(Ordering::SeqCst) {
+                Err(SpeakError::speak("test", "unplugged"))
+            } else {
+                Ok(())
+            }
+        }
+    }
+
+    fn utterance() -> Utterance {
+        Utterance {
+            text: "Go straight.".into(),
+            spoken: "Go straight.".into(),
+            prompt: Prompt::Stop,
+            voice: VoiceAdjust::default(),
+        }
+    }
+
+    #[test]
+    fn a_lost_speaker_is_reopened_every_second_and_says_nothing_meanwhile() {
+        let broken = Arc::new(AtomicBool::new(false));
+        let said = Arc::new(AtomicU32::new(0));
+        let reopens = Arc::new(AtomicU32::new(0));
+        let headset = || Headset {
+            broken: broken.clone(),
+            said: said.clone(),
+        };
+        let mut mouth = SpeakerMouth::reopening(Box::new(headset()), {
+            let (broken, said, reopens) = (broken.clone(), said.clone(), reopens.clone());
+            Box::new(move || {
+                reopens.fetch_add(1, Ordering::SeqCst);
+                if broken.load(Ordering::SeqCst) {
+                    Err(SpeakError::speak("test", "no such device"))
+                } else {
+                    Ok(Box::new(Headset {
+                        broken: broken.clone(),
+                        said: said.clone(),
+                    }) as Box<dyn Speaker>)
+                }
+            })
+        });
+        assert!(!mouth.lost(0.0));
+        mouth.start(0.0, &utterance()).unwrap();
+        broken.store(true, Ordering::SeqCst);
+        // Found by the check, before any prompt fails.
+        assert!(mouth.lost(0.5));
+        assert!(matches!(
+            mouth.start(0.6, &utterance()),
+            Err(DriveError::MouthLost(_))
+        ));
+        let mut t = 0.5;
+        while t < 3.0 {
+            assert!(mouth.lost(t));
+            t += 0.01;
+        }
+        // Tried at 1.5 and 2.5 s, not at every step.
+        assert_eq!(reopens.load(Ordering::SeqCst), 2);
+        broken.store(false, Ordering::SeqCst);
+        assert!(mouth.lost(3.0));
+        assert!(!mouth.lost(3.6));
+        mouth.start(3.7, &utterance()).unwrap();
+        assert_eq!(said.load(Ordering::SeqCst), 2);
+
+        // Without a way to reopen, a failure is the run's error, as before.
+        let mut plain = SpeakerMouth::new(Box::new(headset()));
+        broken.store(true, Ordering::SeqCst);
+        assert!(!plain.lost(0.0));
+        assert!(matches!(
+            plain.start(0.0, &utterance()),
+            Err(DriveError::Mouth(_))
+        ));
+    }
+
+    struct Broken;
+
+    impl AudioSource for Broken {
+        fn read(
+            &mut self,
+            _n: usize,
+        ) -> Result<Option<Vec<i16>>, Box<dyn std::error::Error + Send + Sync>> {
+            Err("unreadable".into())
+        }
+    }
+
+    #[test]
+    fn a_source_that_cannot_reopen_ends_the_run_with_its_error() {
+        let rec = waymark_voice::asr::RecognizerConfig::Text(Default::default())
+            .open(&waymark_voice::asr::grammar::Grammar::for_dialog(&[]))
+            .unwrap();
+        let mut ears = AudioEars::new(
+            Box::new(Broken),
+            Endpointer::new(waymark_voice::vad::VadConfig::default(), 16_000),
+            rec,
+        );
+        assert!(matches!(ears.listen(0.01, 0.01), Err(DriveError::Ears(_))));
+        assert!(!ears.lost());
+    }
 }

@@ -405,3 +405,192 @@ fn a_file_that_is_not_a_wav_is_a_clear_error_and_writes_nothing() -> R {
     assert!(!out.exists(), "output written for a bad input");
     Ok(())
 }
+
+/// The WAV as a microphone that is lost from `lost.0` to `lost.1` seconds of its own
+/// clock (reads fail, reopening fails until the end of the window; the wearer's words
+/// meanwhile are gone, as they would be).
+struct FlakyMic {
+    pcm: Pcm,
+    cursor: usize,
+    lost: (f64, f64),
+    reopens: std::rc::Rc<std::cell::Cell<u32>>,
+}
+
+impl FlakyMic {
+    fn t_s(&self) -> f64 {
+        self.cursor as f64 / f64::from(RATE_HZ)
+    }
+}
+
+impl waymark_pipeline::drive::AudioSource for FlakyMic {
+    fn read(
+        &mut self,
+        n: usize,
+    ) -> Result<Option<Vec<i16>>, Box<dyn std::error::Error + Send + Sync>> {
+        if (self.lost.0..self.lost.1).contains(&self.t_s()) {
+            return Err("the microphone was unplugged".into());
+        }
+        let s = &self.pcm.samples;
+        let mut c = s[self.cursor.min(s.len())..(self.cursor + n).min(s.len())].to_vec();
+        c.resize(n, 0);
+        self.cursor += n;
+        Ok(Some(c))
+    }
+
+    fn reopen(&mut self) -> Option<Result<(), Box<dyn std::error::Error + Send + Sync>>> {
+        self.reopens.set(self.reopens.get() + 1);
+        Some(if self.t_s() < self.lost.1 {
+            Err("no such device".into())
+        } else {
+            Ok(())
+        })
+    }
+
+    fn idle(&mut self, n: usize) {
+        self.cursor += n;
+    }
+}
+
+/// The prompt WAVs, on a loudspeaker that is lost from `lost.0` to `lost.1` seconds.
+struct FlakySpeaker {
+    inner: guide::FileMouth,
+    lost: (f64, f64),
+}
+
+impl waymark_pipeline::drive::Mouth for FlakySpeaker {
+    fn start(
+        &mut self,
+        now_s: f64,
+        u: &waymark_pipeline::session::Utterance,
+    ) -> Result<waymark_pipeline::drive::Started, waymark_pipeline::drive::DriveError> {
+        if self.lost(now_s) {
+            return Err(waymark_pipeline::drive::DriveError::MouthLost(
+                "unplugged".into(),
+            ));
+        }
+        self.inner.start(now_s, u)
+    }
+
+    fn stop(&mut self, now_s: f64) -> Result<(), waymark_pipeline::drive::DriveError> {
+        self.inner.stop(now_s)
+    }
+
+    fn speaking(&mut self, now_s: f64) -> bool {
+        !self.lost(now_s) && self.inner.speaking(now_s)
+    }
+
+    fn lost(&mut self, now_s: f64) -> bool {
+        (self.lost.0..self.lost.1).contains(&now_s)
+    }
+}
+
+/// Prompts said (not dropped) between `a` and `b` seconds.
+fn said_between(j: &waymark_pipeline::drive::Journey, a: f64, b: f64) -> Vec<&Prompt> {
+    j.prompts
+        .iter()
+        .filter(|(t, _, _)| (a..b).contains(t))
+        .map(|(_, p, _)| p)
+        .collect()
+}
+
+#[test]
+fn a_lost_microphone_or_loudspeaker_holds_guidance_and_it_resumes_when_back() -> R {
+    use waymark_voice::prompt::Device;
+    let pcm = audio::wav::read_16k(&fixture("conversation-104.wav"))?;
+    let dir = tempfile::tempdir()?;
+    let cfg = Config::default();
+    let args = GuideArgs {
+        out: dir.path().to_path_buf(),
+        ..GuideArgs::default()
+    };
+    let (mic_lost, speaker_lost) = ((14.0, 17.0), (24.0, 27.0));
+    let reopens = std::rc::Rc::new(std::cell::Cell::new(0));
+    let source = FlakyMic {
+        pcm,
+        cursor: 0,
+        lost: mic_lost,
+        reopens: reopens.clone(),
+    };
+    let mut mouth = FlakySpeaker {
+        inner: guide::FileMouth::new(synthesizer()?, dir.path().to_path_buf()),
+        lost: speaker_lost,
+    };
+    let walk = guide::walk_with_audio(
+        &cfg,
+        &args,
+        Box::new(source),
+        Some(recognizer()?),
+        &mut mouth,
+    )?;
+    let j = &walk.journey;
+    for e in &j.entries {
+        println!("{e}");
+    }
+    // Guidance was under way when each device went.
+    let moving_before = |t: f64| {
+        j.prompts
+            .iter()
+            .any(|(at, p, _)| *at < t && matches!(p, Prompt::GoStraight { .. }))
+    };
+    assert!(moving_before(mic_lost.0), "not guiding when the mic went");
+    // The microphone: said once, at once; nothing about moving until it is back (its
+    // reopening is tried every second, not every step).
+    let stopped = |d: Device| {
+        j.prompts
+            .iter()
+            .filter(|(_, p, _)| *p == Prompt::DeviceStopped { device: d })
+            .map(|(t, _, _)| *t)
+            .collect::<Vec<_>>()
+    };
+    let mic = stopped(Device::Microphone);
+    assert_eq!(mic.len(), 1, "{mic:?}");
+    assert!(mic[0] - mic_lost.0 < 0.1, "said at {}", mic[0]);
+    let back = j
+        .prompts
+        .iter()
+        .find(|(_, p, _)| {
+            *p == Prompt::DeviceWorking {
+                device: Device::Microphone,
+            }
+        })
+        .map(|(t, _, _)| *t)
+        .ok_or("never said the microphone works again")?;
+    assert!(
+        (mic_lost.1..mic_lost.1 + 1.1).contains(&back),
+        "back at {back}"
+    );
+    let during: Vec<_> = said_between(j, mic[0] + 0.01, back)
+        .into_iter()
+        .filter(|p| {
+            p.motion()
+                .is_some_and(|m| m != waymark_voice::prompt::Motion::Halt)
+        })
+        .collect();
+    assert!(during.is_empty(), "movement while deaf: {during:?}");
+    assert!(
+        (3..=6).contains(&reopens.get()),
+        "{} reopen attempts",
+        reopens.get()
+    );
+    // The loudspeaker: nothing is said while it is gone (its own "stopped" prompt is
+    // dropped, unheard); "Sound working again." is the first thing heard after.
+    assert!(stopped(Device::Speaker).is_empty());
+    assert!(j.entries.iter().any(|e| matches!(e,
+        Entry::Dropped { t_s, reason, .. } if *reason == "the loudspeaker is lost"
+            && (speaker_lost.0..speaker_lost.1).contains(t_s))));
+    assert!(said_between(j, speaker_lost.0, speaker_lost.1).is_empty());
+    let after = said_between(j, speaker_lost.1, f64::INFINITY);
+    assert_eq!(
+        after.first(),
+        Some(&&Prompt::DeviceWorking {
+            device: Device::Speaker
+        }),
+        "{after:?}"
+    );
+    assert!(j.arrived, "no arrival");
+    // No movement prompt on a stale pose, faults or not.
+    assert!(j.prompts.iter().all(|(_, p, fresh)| p.motion().is_none()
+        || p.motion() == Some(waymark_voice::prompt::Motion::Halt)
+        || *fresh));
+    Ok(())
+}

@@ -471,11 +471,25 @@ impl Phraser {
                 Device::Turret => {
                     "The camera turret has stopped. Please stand still.".to_string()
                 }
+                Device::Microphone => {
+                    "The microphone has stopped. I cannot hear you. Please stand still."
+                        .to_string()
+                }
+                Device::Speaker => "The sound has stopped. Please stand still.".to_string(),
             },
             Prompt::DeviceWorking { device } => match device {
                 Device::Camera => "Camera working again.".to_string(),
                 Device::Turret => "Camera turret working again.".to_string(),
+                Device::Microphone => "Microphone working again.".to_string(),
+                Device::Speaker => "Sound working again.".to_string(),
             },
+            Prompt::MapWaiting => {
+                "I cannot load the map of this building yet. Please wait, or ask for help."
+                    .to_string()
+            }
+            Prompt::MapUnusable => {
+                "I cannot use the map of this building. Please ask for help.".to_string()
+            }
             Prompt::Cancelled => "Guidance cancelled.".to_string(),
             Prompt::NotUnderstood => "Sorry, I didn't catch that.".to_string(),
             Prompt::DidYouSay { place } => format!("Did you say {}?", mid(place)),

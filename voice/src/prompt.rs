@@ -205,6 +205,13 @@ pub enum Device {
     Camera,
     /// The camera turret: its serial port vanished or it went silent.
     Turret,
+    /// The microphone: its stream failed (unplugged, taken by another program). The
+    /// wearer cannot be heard, so cannot say "stop": movement prompts stop too.
+    Microphone,
+    /// The loudspeaker or headset: its stream failed. Nothing can be said while it is
+    /// gone (its "stopped" prompt is dropped, not heard); movement prompts stop, and
+    /// "Sound working again." is the first thing heard when it is back.
+    Speaker,
 }
 
 /// Everything the dialog can say, as data. [`crate::phrasing::Phraser::say`] words it.
@@ -317,6 +324,12 @@ pub enum Prompt {
         /// The device that is back.
         device: Device,
     },
+    /// "I cannot load the map of this building yet. Please wait, or ask for help." (at
+    /// start-up, the map store unreachable; said once, the map is asked for again)
+    MapWaiting,
+    /// "I cannot use the map of this building. Please ask for help." (at start-up, the
+    /// map is missing from the store or broken; the program ends)
+    MapUnusable,
     /// "Guidance cancelled."
     Cancelled,
     /// "Sorry, I didn't catch that."

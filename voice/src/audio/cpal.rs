@@ -783,6 +783,12 @@ impl Playback {
         Ok(())
     }
 
+    /// Why the device stopped working (unplugged, its stream failed), once it has: a
+    /// lost device stays lost, reopen it to retry.
+    pub fn failed(&self) -> Option<String> {
+        lock(&self.shared.state).failed.clone()
+    }
+
     /// Cuts off what is playing (the device plays silence from its next period).
     pub fn stop(&mut self) {
         let mut st = lock(&self.shared.state);
@@ -926,6 +932,17 @@ impl Speaker for PlaybackSpeaker {
     fn stop(&mut self) -> Result<(), SpeakError> {
         self.out.stop();
         Ok(())
+    }
+
+    fn check(&mut self) -> Result<(), SpeakError> {
+        match self.out.failed() {
+            None => Ok(()),
+            Some(reason) => Err(SpeakError::Speak {
+                backend: "espeak",
+                reason,
+                source: None,
+            }),
+        }
     }
 
     fn adjust(&mut self, voice: crate::speech::VoiceAdjust) {

@@ -123,6 +123,12 @@ pub trait Speaker: Send {
     /// Speaks the next prompts faster or slower, louder or quieter than configured.
     /// Speakers that cannot ignore it.
     fn adjust(&mut self, _voice: VoiceAdjust) {}
+    /// Fails once the speaker's device is lost (a headset unplugged mid-prompt), so that
+    /// the caller can reopen it without waiting for the next prompt to fail. The default:
+    /// a speaker that only fails when asked to speak.
+    fn check(&mut self) -> Result<(), SpeakError> {
+        Ok(())
+    }
 }
 
 pub mod conformance;
