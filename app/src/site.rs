@@ -14,11 +14,14 @@ use waymark_backends::OpenContext;
 use waymark_backends::localizer::{Blackout, Localizer, LocalizerConfig};
 use waymark_backends::sim::walker::Walker;
 use waymark_backends::sim::world::SimContext;
+use waymark_backends::store::StoreError;
 use waymark_maps::bundle::MapBundle;
 use waymark_maps::pose::position;
 use waymark_pipeline::drive::{self, Drive, DriveOptions, Ears, Entry, Journey, Mouth};
 use waymark_pipeline::session::{NavigationSession, SessionConfig};
 use waymark_pipeline::site::{self, StartAt};
+
+use waymark_voice::prompt::Prompt;
 
 use crate::config::Config;
 
@@ -90,6 +93,71 @@ impl SiteArgs {
             label: "the demo building".to_string(),
             demo: true,
         })
+    }
+}
+
+/// How often a wearable asks the map store again while it cannot be reached.
+pub const MAP_RETRY_EVERY: std::time::Duration = std::time::Duration::from_secs(5);
+
+impl SiteArgs {
+    /// Loads the bundle as the wearable does at start-up, telling the wearer through
+    /// `say`. A map store that cannot be reached, or has no such map yet
+    /// ([`StoreError::Io`], [`StoreError::NotFound`]: an unmounted share, a map the
+    /// operator has not published) is said once ([`Prompt::MapWaiting`]) and asked
+    /// again every `retry_every` until it answers or `stop` is set; a map that cannot be
+    /// used (corrupt, a bad name, a store not in this build, an unreadable `--bundle`)
+    /// is said ([`Prompt::MapUnusable`]) and is an error, as without a wearer.
+    pub fn load_waiting(
+        &self,
+        cfg: &Config,
+        say: &mut dyn FnMut(&Prompt),
+        retry_every: std::time::Duration,
+        stop: Option<&std::sync::atomic::AtomicBool>,
+    ) -> anyhow::Result<Site> {
+        let Some(name) = &self.map else {
+            return self.load(cfg).inspect_err(|_| say(&Prompt::MapUnusable));
+        };
+        let mut waiting_since: Option<std::time::Instant> = None;
+        loop {
+            let loaded = cfg.map_store.open().and_then(|store| store.load(name));
+            let e = match loaded {
+                Ok(bundle) => {
+                    if let Some(t) = waiting_since {
+                        tracing::info!(
+                            "the map {name:?} loaded after waiting {:.0} s",
+                            t.elapsed().as_secs_f64()
+                        );
+                    }
+                    return Ok(Site {
+                        bundle,
+                        label: format!("{name} (map store)"),
+                        demo: false,
+                    });
+                }
+                Err(e @ (StoreError::Io { .. } | StoreError::NotFound { .. })) => e,
+                Err(e) => {
+                    say(&Prompt::MapUnusable);
+                    return Err(anyhow::Error::new(e)
+                        .context(format!("cannot load the map {name:?} from the map store")));
+                }
+            };
+            let why = format!("{:#}", anyhow::Error::new(e));
+            if waiting_since.is_none() {
+                tracing::warn!(
+                    "cannot load the map {name:?} from the map store: {why}; asking again every {} s",
+                    retry_every.as_secs()
+                );
+                say(&Prompt::MapWaiting);
+                waiting_since = Some(std::time::Instant::now());
+            }
+            let until = std::time::Instant::now() + retry_every;
+            while std::time::Instant::now() < until {
+                if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst)) {
+                    anyhow::bail!("stopped while waiting for the map {name:?} ({why})");
+                }
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+        }
     }
 }
 
@@ -250,4 +318,110 @@ pub fn parse_blackout(s: &str) -> anyhow::Result<Option<Blackout>> {
         anyhow::bail!("--blackout needs START < END, got `{s}`");
     }
     Ok(Some(Blackout { start_s, end_s }))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use std::sync::atomic::AtomicBool;
+    use std::time::{Duration, Instant};
+
+    use waymark_backends::store::{DirStore, MapStore, StoreConfig};
+
+    use super::*;
+
+    fn store_at(path: &std::path::Path) -> (Config, SiteArgs) {
+        let cfg = Config {
+            map_store: StoreConfig::Dir {
+                path: path.to_path_buf(),
+            },
+            ..Config::default()
+        };
+        let args = SiteArgs {
+            map: Some("demo".into()),
+            ..SiteArgs::default()
+        };
+        (cfg, args)
+    }
+
+    #[test]
+    fn an_unreachable_map_store_is_said_once_and_asked_again_until_it_answers() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("maps");
+        // A file where the store's directory should be: it cannot be opened.
+        std::fs::write(&path, b"not a directory").unwrap();
+        let (cfg, args) = store_at(&path);
+        let fixer = {
+            let path = path.clone();
+            let bundle = site::demo_bundle(&cfg.skeleton);
+            std::thread::Builder::new()
+                .name("store-fixer".into())
+                .spawn(move || {
+                    std::thread::sleep(Duration::from_millis(450));
+                    std::fs::remove_file(&path).unwrap();
+                    DirStore::open(&path)
+                        .unwrap()
+                        .save("demo", &bundle)
+                        .unwrap();
+                })
+                .unwrap()
+        };
+        let mut said = Vec::new();
+        let t0 = Instant::now();
+        let site = args
+            .load_waiting(
+                &cfg,
+                &mut |p| said.push(p.clone()),
+                Duration::from_millis(100),
+                None,
+            )
+            .unwrap();
+        fixer.join().unwrap();
+        assert_eq!(said, vec![Prompt::MapWaiting]);
+        assert!(t0.elapsed() >= Duration::from_millis(450));
+        assert!(!site.demo);
+        assert!(!site.bundle.destinations.is_empty());
+    }
+
+    #[test]
+    fn a_broken_map_is_said_and_is_an_error_and_a_stop_ends_the_wait() {
+        let dir = tempfile::tempdir().unwrap();
+        let (cfg, args) = store_at(dir.path());
+        std::fs::write(dir.path().join("demo.waymark.json"), b"{ truncated").unwrap();
+        let mut said = Vec::new();
+        let e = args
+            .load_waiting(
+                &cfg,
+                &mut |p| said.push(p.clone()),
+                Duration::from_millis(100),
+                None,
+            )
+            .err()
+            .unwrap();
+        assert_eq!(said, vec![Prompt::MapUnusable]);
+        assert!(format!("{e:#}").contains("corrupt"), "{e:#}");
+
+        // No such map yet: waiting, until the program is told to stop.
+        std::fs::remove_file(dir.path().join("demo.waymark.json")).unwrap();
+        let stop = AtomicBool::new(false);
+        let mut said = Vec::new();
+        let t0 = Instant::now();
+        let e = std::thread::scope(|s| {
+            s.spawn(|| {
+                std::thread::sleep(Duration::from_millis(300));
+                stop.store(true, std::sync::atomic::Ordering::SeqCst);
+            });
+            args.load_waiting(
+                &cfg,
+                &mut |p| said.push(p.clone()),
+                Duration::from_secs(60),
+                Some(&stop),
+            )
+            .err()
+            .unwrap()
+        });
+        assert_eq!(said, vec![Prompt::MapWaiting]);
+        assert!(t0.elapsed() < Duration::from_secs(2));
+        assert!(format!("{e:#}").contains("stopped while waiting"), "{e:#}");
+    }
 }
