@@ -192,6 +192,10 @@ mod real {
         last_reopen_s: f64,
         /// What an `opencv` camera is reopened from after it failed.
         camera_config: Option<OpenCvCameraConfig>,
+        /// A reopening of the camera under way on its own thread (opening a device can
+        /// take a second or more: the loop keeps polling the turret and the wearer's
+        /// voice meanwhile).
+        reopening: Option<std::sync::mpsc::Receiver<Result<OpenCvCamera, CameraError>>>,
         /// True until a pose is published after a search or a fault.
         lost: bool,
     }
@@ -229,6 +233,7 @@ mod real {
                 fault: None,
                 last_reopen_s: f64::NEG_INFINITY,
                 camera_config: None,
+                reopening: None,
                 lost: false,
             }
         }
@@ -354,6 +359,20 @@ mod real {
         /// Grabs a frame, or `None` after noting a stall or a fault (and trying to
         /// reopen a failed camera).
         fn grab(&mut self, now_s: f64) -> Result<Option<crate::camera::Frame>, LocalizerError> {
+            if let Some(rx) = &self.reopening {
+                match rx.try_recv() {
+                    Ok(Ok(camera)) => {
+                        self.camera = Box::new(camera);
+                        self.reopening = None;
+                    }
+                    Ok(Err(e)) => {
+                        tracing::debug!("camera not back yet: {e}");
+                        self.reopening = None;
+                    }
+                    Err(std::sync::mpsc::TryRecvError::Empty) => {}
+                    Err(std::sync::mpsc::TryRecvError::Disconnected) => self.reopening = None,
+                }
+            }
             match self.camera.grab() {
                 Ok(frame) => {
                     self.stall_since_s = None;
@@ -376,12 +395,19 @@ mod real {
                 }
                 Err(e @ (CameraError::Failed { .. } | CameraError::Open { .. })) => {
                     self.failed(FaultyDevice::Camera, now_s, &e);
-                    if let Some(c) = self.camera_config.clone()
+                    if self.reopening.is_none()
+                        && let Some(c) = self.camera_config.clone()
                         && self.may_reopen(now_s)
                     {
-                        match OpenCvCamera::open(&c) {
-                            Ok(camera) => self.camera = Box::new(camera),
-                            Err(e) => tracing::debug!("camera not back yet: {e}"),
+                        let (tx, rx) = std::sync::mpsc::channel();
+                        let spawned = std::thread::Builder::new()
+                            .name("camera-reopen".into())
+                            .spawn(move || {
+                                let _ = tx.send(OpenCvCamera::open(&c));
+                            });
+                        match spawned {
+                            Ok(_) => self.reopening = Some(rx),
+                            Err(e) => tracing::warn!("cannot start reopening the camera: {e}"),
                         }
                     }
                     Ok(None)
