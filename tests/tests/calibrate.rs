@@ -19,6 +19,7 @@ fn photograph(dir: &Path, truth: &Intrinsics, n: usize) -> R {
         cols: 9,
         rows: 6,
         square_m: 0.04,
+        charuco: None,
     };
     let views = [
         (0.0, 0.0, 0.8),

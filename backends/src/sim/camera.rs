@@ -408,12 +408,13 @@ fn draw_face(
     Ok(())
 }
 
-/// A chessboard (`board`'s inner corners, one white square around the squares) as a
-/// pinhole camera without distortion sees it from `camera_from_board` (OpenCV axes; the
+/// A chessboard or a ChArUco board (`board`'s squares, one white square around them) as
+/// a pinhole camera without distortion sees it from `camera_from_board` (OpenCV axes; the
 /// board's frame has its first inner corner at the origin, x along a row, y down the
 /// columns, z into the board), on a mid-grey background: 4× supersampled and
 /// area-averaged, blur σ 0.5 px, grey noise σ 1 — the calibration images of a known
-/// camera (`vision::calibrate`).
+/// camera (`vision::calibrate`). A ChArUco board is drawn by OpenCV
+/// (`CharucoBoard::draw`), so its markers are the ones the detector knows.
 pub fn render_chessboard(
     board: &crate::vision::calibrate::Board,
     camera_from_board: &Pose3,
@@ -421,25 +422,55 @@ pub fn render_chessboard(
     width_px: u32,
     height_px: u32,
 ) -> Result<Mat, VisionError> {
-    const PX: i32 = 32;
     const SS: i32 = 4;
     let (cols, rows) = (board.cols as i32 + 1, board.rows as i32 + 1);
-    let mut texture = Mat::new_rows_cols_with_default(
-        (rows + 2) * PX,
-        (cols + 2) * PX,
-        core::CV_8UC1,
-        Scalar::all(235.0),
-    )
-    .map_err(cv("drawing the board"))?;
-    for j in 0..rows {
-        for i in 0..cols {
-            if (i + j) % 2 == 0 {
-                let r = Rect::new((i + 1) * PX, (j + 1) * PX, PX, PX);
-                imgproc::rectangle(&mut texture, r, Scalar::all(20.0), -1, imgproc::LINE_8, 0)
-                    .map_err(cv("drawing the board"))?;
-            }
+    // A ChArUco board's markers need finer texels than plain squares.
+    #[allow(non_snake_case)]
+    let PX: i32 = if board.charuco.is_some() { 96 } else { 32 };
+    let texture = match board.charuco_board()? {
+        Some(mut cb) => {
+            let mut drawn = Mat::default();
+            cb.draw(
+                Size::new((cols + 2) * PX, (rows + 2) * PX),
+                &mut drawn,
+                PX,
+                1,
+            )
+            .map_err(cv("drawing the ChArUco board"))?;
+            // Paper and ink as the chessboard's: 235 and 20 of 255.
+            let mut t = Mat::default();
+            drawn
+                .convert_to(&mut t, core::CV_8UC1, 215.0 / 255.0, 20.0)
+                .map_err(cv("drawing the ChArUco board"))?;
+            t
         }
-    }
+        None => {
+            let mut texture = Mat::new_rows_cols_with_default(
+                (rows + 2) * PX,
+                (cols + 2) * PX,
+                core::CV_8UC1,
+                Scalar::all(235.0),
+            )
+            .map_err(cv("drawing the board"))?;
+            for j in 0..rows {
+                for i in 0..cols {
+                    if (i + j) % 2 == 0 {
+                        let r = Rect::new((i + 1) * PX, (j + 1) * PX, PX, PX);
+                        imgproc::rectangle(
+                            &mut texture,
+                            r,
+                            Scalar::all(20.0),
+                            -1,
+                            imgproc::LINE_8,
+                            0,
+                        )
+                        .map_err(cv("drawing the board"))?;
+                    }
+                }
+            }
+            texture
+        }
+    };
     let k = intrinsics.camera_matrix;
     let ssf = f64::from(SS);
     let k_ss = Matrix3::new(
