@@ -1,5 +1,6 @@
-//! `waymark calibrate --images DIR --board chessboard:COLSxROWS:SQUARE_M [--out FILE]`:
-//! the camera's intrinsics from photos of a printed chessboard, written as the OpenCV
+//! `waymark calibrate --images DIR --board chessboard:COLSxROWS:SQUARE_M [--out FILE]`
+//! (or `--board charuco:SQUARESxSQUARES:SQUARE_M:MARKER_M[:DICT]`): the camera's
+//! intrinsics from photos of a printed chessboard or ChArUco board, written as the OpenCV
 //! FileStorage YAML that `[localizer.camera] intrinsics` and `waymark detect --camera`
 //! read (`waymark_backends::vision::calibrate`).
 //!
@@ -22,9 +23,15 @@ pub struct CalibrateArgs {
     /// and distances, filling different parts of the frame).
     #[arg(long, value_name = "DIR")]
     pub images: PathBuf,
-    /// The board, counting inner corners: `chessboard:9x6:0.025` is 9 × 6 inner
-    /// corners (10 × 7 squares) of 25 mm.
-    #[arg(long, value_name = "chessboard:COLSxROWS:SQUARE_M")]
+    /// The board. A chessboard counts inner corners: `chessboard:9x6:0.025` is 9 × 6
+    /// inner corners (10 × 7 squares) of 25 mm, the whole board in every photo. A
+    /// ChArUco board counts squares, as its generators do: `charuco:7x5:0.04:0.03` is
+    /// 7 × 5 squares of 40 mm with 30 mm markers of DICT_4X4_50 (another dictionary as a
+    /// fifth field, e.g. `:DICT_5X5_100`); it may be partly out of the photo.
+    #[arg(
+        long,
+        value_name = "chessboard:COLSxROWS:SQUARE_M | charuco:SXxSY:SQUARE_M:MARKER_M"
+    )]
     pub board: String,
     /// Where to write the intrinsics.
     #[arg(long, default_value = "camera.yml")]

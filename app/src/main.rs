@@ -126,9 +126,10 @@ enum Command {
     /// camera frame), else a short table. Needs a build with `--features opencv`.
     Detect(detect_cmd::DetectArgs),
 
-    /// The camera's intrinsics from photos of a printed chessboard: writes the OpenCV
-    /// YAML that `[localizer.camera] intrinsics` and `detect --camera` read, and prints
-    /// the RMS reprojection error. Needs a build with `--features opencv`.
+    /// The camera's intrinsics from photos of a printed chessboard or ChArUco board:
+    /// writes the OpenCV YAML that `[localizer.camera] intrinsics` and `detect --camera`
+    /// read, and prints the RMS reprojection error. Needs a build with `--features
+    /// opencv`.
     Calibrate(calibrate_cmd::CalibrateArgs),
 
     /// The configuration file: check it, or print every key with its default.

@@ -15,12 +15,21 @@ type R = Result<(), Box<dyn std::error::Error>>;
 
 /// Photos of a 9 × 6 board of 4 cm squares from 0.6 to 1.1 m, turned up to 35°.
 fn photograph(dir: &Path, truth: &Intrinsics, n: usize) -> R {
-    let board = Board {
-        cols: 9,
-        rows: 6,
-        square_m: 0.04,
-        charuco: None,
-    };
+    photograph_board(
+        dir,
+        truth,
+        n,
+        &Board {
+            cols: 9,
+            rows: 6,
+            square_m: 0.04,
+            charuco: None,
+        },
+    )
+}
+
+/// Photos of `board` (9 × 6 inner corners of 4 cm), as [`photograph`].
+fn photograph_board(dir: &Path, truth: &Intrinsics, n: usize, board: &Board) -> R {
     let views = [
         (0.0, 0.0, 0.8),
         (25.0, 0.0, 0.9),
@@ -41,7 +50,7 @@ fn photograph(dir: &Path, truth: &Intrinsics, n: usize) -> R {
         );
         let centre = nalgebra::Vector3::new(0.16, 0.10, 0.0);
         let t = nalgebra::Vector3::new(0.03 * (i as f64 % 3.0 - 1.0), 0.0, d) - rot * centre;
-        let img = render_chessboard(&board, &Pose3::from_parts(t.into(), rot), truth, 1280, 720)?;
+        let img = render_chessboard(board, &Pose3::from_parts(t.into(), rot), truth, 1280, 720)?;
         let path = dir.join(format!("board-{i:02}.png"));
         imgcodecs::imwrite(path.to_str().ok_or("path")?, &img, &Vector::new())?;
     }
@@ -67,6 +76,27 @@ fn a_folder_of_board_photos_gives_back_the_known_camera() -> R {
     assert!((k[(0, 2)] - 639.5).abs() < 1.0, "cx {}", k[(0, 2)]);
     assert!((k[(1, 2)] - 359.5).abs() < 1.0, "cy {}", k[(1, 2)]);
     assert_eq!(got.image_size, Some((1280, 720)));
+    Ok(())
+}
+
+#[test]
+fn a_folder_of_charuco_photos_gives_back_the_known_camera() -> R {
+    let dir = tempfile::tempdir()?;
+    let truth = Intrinsics::pinhole(930.0, 930.0, 639.5, 359.5);
+    let spec = "charuco:10x7:0.04:0.03:DICT_4X4_50";
+    photograph_board(dir.path(), &truth, 10, &spec.parse()?)?;
+    let out = dir.path().join("camera.yml");
+    run(&CalibrateArgs {
+        images: dir.path().to_path_buf(),
+        board: spec.into(),
+        out: out.clone(),
+    })?;
+    let k = Intrinsics::read(&out)?.camera_matrix;
+    println!("{k}");
+    assert!((k[(0, 0)] / 930.0 - 1.0).abs() < 0.01, "fx {}", k[(0, 0)]);
+    assert!((k[(1, 1)] / 930.0 - 1.0).abs() < 0.01, "fy {}", k[(1, 1)]);
+    assert!((k[(0, 2)] - 639.5).abs() < 1.0, "cx {}", k[(0, 2)]);
+    assert!((k[(1, 2)] - 359.5).abs() < 1.0, "cy {}", k[(1, 2)]);
     Ok(())
 }
 
