@@ -19,6 +19,7 @@ pub mod guide_live;
 pub mod listen_cmd;
 pub mod map_cmd;
 pub mod map_sim;
+pub mod map_survey;
 pub mod plan;
 pub mod rig_check;
 pub mod site;

@@ -167,7 +167,20 @@ fn main() -> ExitCode {
         Command::Follow(args) => follow_cmd::run(&cfg, &args),
         Command::Rig(args) => rig_check::run(&cfg, &args),
         Command::Sweep(args) => sweep::run(&cfg, &args),
-        Command::Map(args) => map_cmd::run(&args),
+        Command::Map(args) => {
+            // SIGINT or SIGTERM ends a live survey: the recording is closed, the map built.
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            if args.survey {
+                for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+                    if let Err(e) =
+                        signal_hook::flag::register(signal, std::sync::Arc::clone(&stop))
+                    {
+                        tracing::warn!("cannot watch signal {signal}: {e}");
+                    }
+                }
+            }
+            map_cmd::run(&cfg, &args, &stop)
+        }
         Command::Eval(args) => eval_cmd::run(&args),
         Command::Listen(args) => listen_cmd::run(&cfg, &args),
         Command::Detect(args) => detect_cmd::run(&args),

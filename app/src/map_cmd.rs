@@ -31,7 +31,7 @@ use waymark_pipeline::render::Canvas;
 
 /// Arguments of `waymark map`.
 #[derive(Args, Debug, Clone)]
-#[command(group(clap::ArgGroup::new("source").required(true).args(["carmen", "sim"])))]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["carmen", "sim", "survey", "recording"])))]
 pub struct MapArgs {
     /// A CARMEN log (gzip or text), e.g. `../shared/data/carmen/aces-corrected.log.gz`.
     #[arg(long)]
@@ -40,6 +40,31 @@ pub struct MapArgs {
     /// default), with the marker survey and the evaluation against the ground truth.
     #[arg(long, value_enum, num_args = 0..=1, default_missing_value = "both")]
     pub sim: Option<SimSite>,
+    /// The live mapping run on the robot's devices: the laser (`--laser`, `--port`) and
+    /// the turret camera of the configuration's `[localizer]` (backend "aruco"), recorded
+    /// into OUT/survey.jsonl as it happens. Enter switches marker, q ends.
+    #[arg(long)]
+    pub survey: bool,
+    /// Builds the map again from a recording of `--survey` (OUT/survey.jsonl).
+    #[arg(long, value_name = "survey.jsonl")]
+    pub recording: Option<PathBuf>,
+    /// The laser of `--survey`: `hokuyo` (the URG-04LX on --port) or `sim` (the simulated
+    /// world's).
+    #[arg(long, value_enum, default_value_t = LaserKind::Hokuyo)]
+    pub laser: LaserKind,
+    /// The Hokuyo's serial port (`--laser hokuyo`).
+    #[arg(long, default_value = "/dev/waymark-laser")]
+    pub port: String,
+    /// `--survey`: this many mapping cuboids, each with four faces: cuboid k carries the
+    /// ArUco ids 4k … 4k+3 anticlockwise seen from above, 20 cm markers 10 cm from the
+    /// centre, of the smallest 4×4 dictionary that holds them (DICT_4X4_50 up to 12
+    /// cuboids, _100 up to 25, _250 up to 62, _1000 up to 250).
+    #[arg(long, conflicts_with = "markers", default_value_t = 12)]
+    pub cuboids: u32,
+    /// `--survey`: the cuboids (and their dictionary and marker size) from a marker
+    /// database instead: a bundle (`NAME.waymark.json`) or a `markers.json`.
+    #[arg(long, value_name = "FILE")]
+    pub markers: Option<PathBuf>,
     /// Where to write the maps.
     #[arg(long)]
     pub out: PathBuf,
@@ -52,6 +77,15 @@ pub struct MapArgs {
     /// Seed of the simulated run's noise (`--sim`).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+}
+
+/// The laser of `waymark map --survey`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum LaserKind {
+    /// The Hokuyo URG-04LX (SCIP 2.0) on `--port`.
+    Hokuyo,
+    /// The simulated world's laser (with a simulated camera and turret).
+    Sim,
 }
 
 impl MapArgs {
@@ -255,7 +289,20 @@ pub fn map_carmen(args: &MapArgs) -> anyhow::Result<MapSummary> {
 }
 
 /// `waymark map`: builds the map and prints the summary.
-pub fn run(args: &MapArgs) -> anyhow::Result<()> {
+pub fn run(
+    cfg: &crate::config::Config,
+    args: &MapArgs,
+    stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> anyhow::Result<()> {
+    if let Some(path) = &args.recording {
+        let rec = crate::map_survey::Recording::read(path)?;
+        let built = crate::map_survey::build(&rec, &args.mapping_config()?)?;
+        crate::outln!("{}", crate::map_survey::write(&built, &rec, &args.out)?)?;
+        return Ok(());
+    }
+    if args.survey {
+        return survey(cfg, args, stop);
+    }
     if let Some(site) = args.sim {
         map_sim::run(site, &args.out, args.seed, &args.mapping_config()?)?;
         return Ok(());
@@ -263,6 +310,107 @@ pub fn run(args: &MapArgs) -> anyhow::Result<()> {
     let summary = map_carmen(args)?;
     crate::outln!("{summary}")?;
     Ok(())
+}
+
+/// `--survey`: the devices, the cuboids, the operator's commands, the run.
+fn survey(
+    cfg: &crate::config::Config,
+    args: &MapArgs,
+    stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> anyhow::Result<()> {
+    use waymark_backends::laser::{HokuyoConfig, LaserConfig, SimLaserConfig};
+    let (templates, dictionary, marker_length_m) = match &args.markers {
+        Some(path) => {
+            let db = read_marker_db(path)?;
+            (
+                db.cuboids
+                    .iter()
+                    .map(waymark_maps::survey::CuboidTemplate::from_cuboid)
+                    .collect(),
+                db.dictionary.clone(),
+                db.marker_length_m,
+            )
+        }
+        None => {
+            let dictionary = match args.cuboids {
+                0 => bail!("--cuboids must be at least 1"),
+                1..=12 => "DICT_4X4_50",
+                13..=25 => "DICT_4X4_100",
+                26..=62 => "DICT_4X4_250",
+                63..=250 => "DICT_4X4_1000",
+                n => bail!(
+                    "--cuboids {n}: at most 250 cuboids of four faces fit the largest 4×4 dictionary"
+                ),
+            };
+            (
+                crate::map_survey::standard_cuboids(args.cuboids, 0.10),
+                dictionary.to_string(),
+                0.20,
+            )
+        }
+    };
+    let laser = match args.laser {
+        LaserKind::Hokuyo => LaserConfig::Hokuyo(HokuyoConfig {
+            port: args.port.clone(),
+            ..HokuyoConfig::default()
+        }),
+        LaserKind::Sim => LaserConfig::Sim(SimLaserConfig::default()),
+    };
+    let opts = crate::map_survey::LiveOptions {
+        laser,
+        templates,
+        dictionary,
+        marker_length_m,
+        out: args.out.clone(),
+        mapping: args.mapping_config()?,
+    };
+    // A simulated device needs the simulated world: the demo building, the robot at its
+    // start.
+    let simulated = args.laser == LaserKind::Sim || cfg.localizer.simulated_world();
+    let sim = simulated.then(waymark_backends::sim::SimContext::demo);
+    let commands = crate::map_survey::stdin_commands()?;
+    run_survey(cfg, &opts, &commands, stop, sim.as_ref())
+}
+
+#[cfg(feature = "opencv")]
+fn run_survey(
+    cfg: &crate::config::Config,
+    opts: &crate::map_survey::LiveOptions,
+    commands: &std::sync::mpsc::Receiver<crate::map_survey::Command>,
+    stop: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+    sim: Option<&waymark_backends::sim::SimContext>,
+) -> anyhow::Result<()> {
+    let summary = crate::map_survey::run_live(cfg, opts, commands, stop, sim)?;
+    crate::outln!("{summary}")?;
+    Ok(())
+}
+
+#[cfg(not(feature = "opencv"))]
+fn run_survey(
+    _: &crate::config::Config,
+    _: &crate::map_survey::LiveOptions,
+    _: &std::sync::mpsc::Receiver<crate::map_survey::Command>,
+    _: &std::sync::Arc<std::sync::atomic::AtomicBool>,
+    _: Option<&waymark_backends::sim::SimContext>,
+) -> anyhow::Result<()> {
+    bail!(
+        "--survey needs the turret camera's ArUco detection, which is not in this build;          rebuild with `--features opencv` (Requires: libopencv-dev, clang, libclang-dev)"
+    )
+}
+
+/// A marker database from a bundle or a `markers.json`.
+fn read_marker_db(path: &Path) -> anyhow::Result<waymark_maps::markers::MarkerDb> {
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read the marker database {}", path.display()))?;
+    if let Ok(bundle) = waymark_maps::bundle::MapBundle::from_json_bytes(&bytes) {
+        return Ok(bundle.markers);
+    }
+    serde_json::from_slice(&bytes).with_context(|| {
+        format!(
+            "{} is neither a map bundle nor a marker database (markers.json)",
+            path.display()
+        )
+    })
 }
 
 #[cfg(test)]
@@ -275,6 +423,12 @@ mod tests {
         MapArgs {
             carmen: Some(carmen),
             sim: None,
+            survey: false,
+            recording: None,
+            laser: LaserKind::Hokuyo,
+            port: String::new(),
+            cuboids: 12,
+            markers: None,
             out,
             cells_per_m: 20.0,
             clip_m: 3.5,

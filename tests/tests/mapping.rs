@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use waymark::config::Config;
 use waymark::map_cmd::{MapArgs, run as map_run};
 use waymark::map_sim::{SiteReport, Variant, map_site, run};
 use waymark_backends::sim::demo_building;
@@ -125,6 +126,12 @@ fn args(out: &Path) -> MapArgs {
         cells_per_m: 20.0,
         clip_m: 3.5,
         seed: 3,
+        survey: false,
+        recording: None,
+        laser: waymark::map_cmd::LaserKind::Hokuyo,
+        port: String::new(),
+        cuboids: 12,
+        markers: None,
     }
 }
 
@@ -184,15 +191,15 @@ fn bad_map_arguments_are_clear_errors_and_write_nothing() {
     let out = dir.path().join("out");
     let mut a = args(&out);
     a.cells_per_m = 0.0;
-    let e = map_run(&a).unwrap_err();
+    let e = map_run(&Config::default(), &a, &Default::default()).unwrap_err();
     assert!(format!("{e:#}").contains("--cells-per-m"), "{e:#}");
     let mut a = args(&out);
     a.clip_m = f32::NAN;
-    let e = map_run(&a).unwrap_err();
+    let e = map_run(&Config::default(), &a, &Default::default()).unwrap_err();
     assert!(format!("{e:#}").contains("--clip-m"), "{e:#}");
     let mut a = args(&out);
     a.sim = None;
-    let e = map_run(&a).unwrap_err();
+    let e = map_run(&Config::default(), &a, &Default::default()).unwrap_err();
     assert!(format!("{e:#}").contains("--carmen"), "{e:#}");
     assert!(!out.exists());
 }

@@ -23,6 +23,10 @@
 //!   (features `opencv`, `pocketsphinx`, `espeak`).
 //! - `sites`: a building that is not the demo (the Willow Garage office with its
 //!   destinations file), prepared once for the tests that walk through it.
+//! - `survey`: the live mapping survey (`waymark map --survey`) on rendered frames through
+//!   OpenCV's detector, with the operator's marker switches, mapped and judged against the
+//!   truth; the command on the rig-sim, ended by the operator; its recording rebuilt, a torn
+//!   last line skipped (feature `opencv`).
 //! - `speech`: every new voice command from a WAV; speech of the held-out evaluation set
 //!   from outside the grammar never moves the wearer; a conversation scored from
 //!   recordings (feature `pocketsphinx`).
@@ -43,3 +47,5 @@ mod rig;
 mod sites;
 #[cfg(feature = "pocketsphinx")]
 mod speech;
+#[cfg(feature = "opencv")]
+mod survey;

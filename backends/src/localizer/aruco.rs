@@ -246,6 +246,71 @@ mod real {
             let markers = ctx
                 .require_markers("localizer", "aruco")
                 .map_err(|reason| LocalizerError::InvalidConfig { reason })?;
+            let d = open_devices(
+                config,
+                markers.dictionary.parse()?,
+                markers.marker_length_m,
+                ctx,
+            )?;
+            let tracker = MarkerTracker::new(markers.clone(), ctx.rig, config.tracker.clone());
+            let mut localizer = Self::new(
+                d.camera,
+                d.turret,
+                d.detector,
+                &d.intrinsics,
+                tracker,
+                ctx.rig,
+                d.pan_tilt,
+            );
+            localizer.frame_period_s = 1.0 / config.frame_rate_hz;
+            if let CameraConfig::Opencv(c) = &config.camera {
+                localizer.camera_config = Some(c.clone());
+            }
+            Ok(localizer)
+        }
+    }
+
+    /// The pan and tilt that put pixel `centre_px` on the optical axis of a camera with
+    /// `pinhole` (`[fx, fy, cx, cy]`), from the turret's state at the frame (the
+    /// camera's small offset from the axes is neglected: a fraction of a degree at marker
+    /// distances).
+    pub fn aim_at_pixel(
+        pinhole: [f64; 4],
+        centre_px: [f64; 2],
+        pan_rad: f64,
+        tilt_rad: f64,
+    ) -> (f64, f64) {
+        let [fx, fy, cx, cy] = pinhole;
+        let ray = Vector3::new((centre_px[0] - cx) / fx, (centre_px[1] - cy) / fy, 1.0);
+        let d = turret_from_camera(pan_rad, tilt_rad, Vector3::zeros()).rotation * ray;
+        (d.y.atan2(d.x), d.z.atan2(d.x.hypot(d.y)))
+    }
+
+    /// The camera, turret and detector of an `[localizer] backend = "aruco"` section,
+    /// opened: what the localizer and the mapping survey (`crate::survey_rig`) are
+    /// made of.
+    pub struct ArucoDevices {
+        /// The camera.
+        pub camera: Box<dyn Camera>,
+        /// Its intrinsics.
+        pub intrinsics: Intrinsics,
+        /// The turret.
+        pub turret: Box<dyn Turret>,
+        /// The detector for the dictionary and marker size asked for.
+        pub detector: Detector,
+        /// The rendered sim camera's pan and tilt, set from the turret before each grab.
+        pub pan_tilt: Option<SharedPanTilt>,
+    }
+
+    /// Opens the devices of `config` for markers of `dictionary` with sides of
+    /// `marker_length_m`.
+    pub fn open_devices(
+        config: &ArucoConfig,
+        dictionary: crate::vision::Dictionary,
+        marker_length_m: f64,
+        ctx: &OpenContext<'_>,
+    ) -> Result<ArucoDevices, LocalizerError> {
+        {
             if !(config.frame_rate_hz.is_finite() && config.frame_rate_hz > 0.0) {
                 return Err(LocalizerError::InvalidConfig {
                     reason: format!(
@@ -271,8 +336,7 @@ mod real {
                         (Box::new(camera), intrinsics, Some(pan_tilt))
                     }
                 };
-            let dictionary = markers.dictionary.parse()?;
-            let mut detector_cfg = DetectorConfig::new(dictionary, markers.marker_length_m);
+            let mut detector_cfg = DetectorConfig::new(dictionary, marker_length_m);
             if config.roi {
                 detector_cfg.roi = Some(RoiConfig {
                     full_frame_every_frames: config.full_frame_every_frames,
@@ -281,23 +345,17 @@ mod real {
             }
             let detector = Detector::new(detector_cfg, &intrinsics)?;
             let turret = config.turret.open(ctx)?;
-            let tracker = MarkerTracker::new(markers.clone(), ctx.rig, config.tracker.clone());
-            let mut localizer = Self::new(
+            Ok(ArucoDevices {
                 camera,
+                intrinsics,
                 turret,
                 detector,
-                &intrinsics,
-                tracker,
-                ctx.rig,
                 pan_tilt,
-            );
-            localizer.frame_period_s = 1.0 / config.frame_rate_hz;
-            if let CameraConfig::Opencv(c) = &config.camera {
-                localizer.camera_config = Some(c.clone());
-            }
-            Ok(localizer)
+            })
         }
+    }
 
+    impl ArucoLocalizer {
         /// Notes that `device` failed (once per fault).
         fn failed(&mut self, device: FaultyDevice, now_s: f64, why: &dyn std::fmt::Display) {
             if self.fault.is_none() {
@@ -422,14 +480,8 @@ mod real {
             self
         }
 
-        /// The pan and tilt that put pixel `centre_px` on the optical axis, from the
-        /// turret's state at the frame (the camera's small offset from the axes is
-        /// neglected: a fraction of a degree at marker distances).
         fn aim_at_pixel(&self, centre_px: [f64; 2], pan_rad: f64, tilt_rad: f64) -> (f64, f64) {
-            let [fx, fy, cx, cy] = self.pinhole;
-            let ray = Vector3::new((centre_px[0] - cx) / fx, (centre_px[1] - cy) / fy, 1.0);
-            let d = turret_from_camera(pan_rad, tilt_rad, Vector3::zeros()).rotation * ray;
-            (d.y.atan2(d.x), d.z.atan2(d.x.hypot(d.y)))
+            aim_at_pixel(self.pinhole, centre_px, pan_rad, tilt_rad)
         }
 
         /// The counters so far.

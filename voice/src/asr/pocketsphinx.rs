@@ -143,9 +143,19 @@ fn path_str(p: &Path) -> Result<&str, AsrError> {
         .ok_or_else(|| AsrError::Model(format!("model path is not UTF-8: {}", p.display())))
 }
 
+/// PocketSphinx 0.8's start-up is not thread-safe: `ps_init` opens and closes the model
+/// files and the library's global log stream, and two decoders started at once in one
+/// process deadlocked inside glibc's stdio (seen in the test suite: two threads in
+/// `fopen`/`fclose` under `ps_reinit`, waiting for ever). Every decoder is made and freed
+/// under this lock; decoding itself is per decoder.
+static START_UP: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 impl Decoder {
     /// A decoder configured with `args` (`-name value` pairs).
     fn new(args: &[(&str, &str)]) -> Result<Decoder, AsrError> {
+        let _one_at_a_time = START_UP
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         let mut owned = vec![cstring("waymark")?];
         for (k, v) in args {
             owned.push(cstring(k)?);
@@ -315,6 +325,10 @@ impl Decoder {
 
 impl Drop for Decoder {
     fn drop(&mut self) {
+        // Freeing closes what start-up opened: not while another decoder starts.
+        let _one_at_a_time = START_UP
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         // SAFETY: both pointers are live and ours; after this nothing uses them. The
         // argument strings are dropped after this body.
         unsafe {
