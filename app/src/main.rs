@@ -111,6 +111,12 @@ enum Command {
     /// surveys the markers (the paper's chain of transitions and our pose graph), maps,
     /// and evaluates against the ground truth (ADNN, RMSE, ATE); it writes the maps, the
     /// marker database, trajectories, overlay.png per site and summary.md into --out.
+    ///
+    /// --survey is the live mapping run on the robot's devices (the laser of --laser and
+    /// --port, the turret camera of the configuration's [localizer]): Enter switches
+    /// marker, q ends; everything is recorded into --out/survey.jsonl as it happens, then
+    /// the survey is solved and the map written. --recording FILE builds it again from
+    /// such a recording. Needs a build with `--features opencv`.
     Map(map_cmd::MapArgs),
 
     /// Evaluate a built map against a ground-truth map as the paper (after Yagfarov et
