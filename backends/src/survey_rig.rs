@@ -37,7 +37,9 @@ use waymark_maps::survey::{
 
 use crate::camera::Camera;
 use crate::localizer::LocalizerError;
-use crate::localizer::aruco::{ArucoConfig, ArucoDevices, aim_at_pixel, open_devices};
+use crate::localizer::aruco::{
+    ArucoConfig, ArucoDevices, aim_at_pixel, onto_run_clock, open_devices,
+};
 use crate::open::OpenContext;
 use crate::sim::camera::SharedPanTilt;
 use crate::turret::Turret;
@@ -249,10 +251,7 @@ impl SurveyRig {
             *g = (state.pan_rad, state.tilt_rad);
         }
         let mut frame = self.camera.grab()?;
-        if let Some(camera_now) = self.camera.clock_s() {
-            // A live camera's host-clock stamp, onto the run's clock.
-            frame.stamp_s = now_s - (camera_now - frame.stamp_s).max(0.0);
-        }
+        onto_run_clock(self.camera.as_ref(), &mut frame, now_s);
         let image = frame.image.to_mat()?;
         let detections = self.detector.detect(&image)?;
         let mut step = SurveyStep {

@@ -286,6 +286,15 @@ mod real {
         (d.y.atan2(d.x), d.z.atan2(d.x.hypot(d.y)))
     }
 
+    /// Moves a live camera's host-clock stamp onto the run's clock at `now_s`: the frame
+    /// is as old now as it is on the camera's clock. Simulated and file cameras stamp on
+    /// the run's clock already and are left alone.
+    pub fn onto_run_clock(camera: &dyn Camera, frame: &mut crate::camera::Frame, now_s: f64) {
+        if let Some(camera_now) = camera.clock_s() {
+            frame.stamp_s = now_s - (camera_now - frame.stamp_s).max(0.0);
+        }
+    }
+
     /// The camera, turret and detector of an `[localizer] backend = "aruco"` section,
     /// opened: what the localizer and the mapping survey (`crate::survey_rig`) are
     /// made of.
@@ -551,11 +560,7 @@ mod real {
             let Some(mut frame) = self.grab(now_s)? else {
                 return Ok(None);
             };
-            if let Some(camera_now) = self.camera.clock_s() {
-                // A live camera's host-clock stamp, onto the run's clock: as old at this
-                // poll as it is on the camera's clock.
-                frame.stamp_s = now_s - (camera_now - frame.stamp_s).max(0.0);
-            }
+            onto_run_clock(self.camera.as_ref(), &mut frame, now_s);
             let image = frame.image.to_mat()?;
             let detections = self.detector.detect(&image)?;
             self.stats.frames += 1;

@@ -526,6 +526,27 @@ mod tests {
         v
     }
 
+    /// The camera of [`views`] (fx = fy = 1400, centre 959.5, 539.5) within 1 % in focal
+    /// length and 1 px in principal point, RMS under 0.5 px.
+    fn assert_known_camera(c: &Calibration, board: &str) {
+        let k = c.intrinsics.camera_matrix;
+        println!(
+            "{board}: fx {:.2} fy {:.2} cx {:.2} cy {:.2}, RMS {:.3} px, {} used, skipped {:?}",
+            k[(0, 0)],
+            k[(1, 1)],
+            k[(0, 2)],
+            k[(1, 2)],
+            c.rms_px,
+            c.used.len(),
+            c.skipped
+        );
+        assert!((k[(0, 0)] / 1400.0 - 1.0).abs() < 0.01, "fx {}", k[(0, 0)]);
+        assert!((k[(1, 1)] / 1400.0 - 1.0).abs() < 0.01, "fy {}", k[(1, 1)]);
+        assert!((k[(0, 2)] - 959.5).abs() < 1.0, "cx {}", k[(0, 2)]);
+        assert!((k[(1, 2)] - 539.5).abs() < 1.0, "cy {}", k[(1, 2)]);
+        assert!(c.rms_px < 0.5, "{}", c.rms_px);
+    }
+
     #[test]
     fn rendered_boards_give_back_the_known_camera_within_1_percent_and_1_px() {
         let truth = Intrinsics::pinhole(1400.0, 1400.0, 959.5, 539.5);
@@ -544,22 +565,8 @@ mod tests {
             })
             .collect();
         let c = calibrate(&images, &board).unwrap();
+        assert_known_camera(&c, "chessboard");
         let k = c.intrinsics.camera_matrix;
-        println!(
-            "fx {:.2} fy {:.2} cx {:.2} cy {:.2}, RMS {:.3} px, {} used, skipped {:?}",
-            k[(0, 0)],
-            k[(1, 1)],
-            k[(0, 2)],
-            k[(1, 2)],
-            c.rms_px,
-            c.used.len(),
-            c.skipped
-        );
-        assert!((k[(0, 0)] / 1400.0 - 1.0).abs() < 0.01, "fx {}", k[(0, 0)]);
-        assert!((k[(1, 1)] / 1400.0 - 1.0).abs() < 0.01, "fy {}", k[(1, 1)]);
-        assert!((k[(0, 2)] - 959.5).abs() < 1.0, "cx {}", k[(0, 2)]);
-        assert!((k[(1, 2)] - 539.5).abs() < 1.0, "cy {}", k[(1, 2)]);
-        assert!(c.rms_px < 0.5, "{}", c.rms_px);
         // The file reads back.
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("camera.yml");
@@ -599,23 +606,8 @@ mod tests {
             assert!(corners.len() < 54, "{} shows the whole board", p.display());
         }
         let c = calibrate(&images, &board).unwrap();
-        let k = c.intrinsics.camera_matrix;
-        println!(
-            "ChArUco: fx {:.2} fy {:.2} cx {:.2} cy {:.2}, RMS {:.3} px, {} used, skipped {:?}",
-            k[(0, 0)],
-            k[(1, 1)],
-            k[(0, 2)],
-            k[(1, 2)],
-            c.rms_px,
-            c.used.len(),
-            c.skipped
-        );
+        assert_known_camera(&c, "ChArUco");
         assert_eq!(c.used.len(), 12, "skipped {:?}", c.skipped);
-        assert!((k[(0, 0)] / 1400.0 - 1.0).abs() < 0.01, "fx {}", k[(0, 0)]);
-        assert!((k[(1, 1)] / 1400.0 - 1.0).abs() < 0.01, "fy {}", k[(1, 1)]);
-        assert!((k[(0, 2)] - 959.5).abs() < 1.0, "cx {}", k[(0, 2)]);
-        assert!((k[(1, 2)] - 539.5).abs() < 1.0, "cy {}", k[(1, 2)]);
-        assert!(c.rms_px < 0.5, "{}", c.rms_px);
 
         // A blank image, and a board of another dictionary, are skipped by name.
         let blank =
