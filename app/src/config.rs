@@ -260,7 +260,8 @@ impl Config {
 
     /// The marker tracker's limits that protect the wearer: a pose is never published
     /// from a detection older than `max_age_s`, and the tracker searches once it has had
-    /// none for `lost_after_s`; neither may exceed 1 s.
+    /// none for `lost_after_s` (plus, after a hand-over, `slew_budget_s` for the turret to
+    /// get there); none may exceed 1 s.
     fn check_localizer_safety(&self) -> Result<(), waymark_voice::dialog::UnsafeSetting> {
         let LocalizerConfig::Aruco(a) = &self.localizer else {
             return Ok(());
@@ -275,6 +276,11 @@ impl Config {
                 "[localizer.tracker] lost_after_s",
                 a.tracker.lost_after_s,
                 "a tracker that goes on coasting for more than 1 s without a marker guides on guesses",
+            ),
+            (
+                "[localizer.tracker] slew_budget_s",
+                a.tracker.slew_budget_s,
+                "a wearer told to stop waits this long for the turret before the search begins",
             ),
         ];
         for (key, value, why) in checks {
@@ -585,6 +591,14 @@ mod tests {
                 .unwrap_err();
         assert!(
             format!("{err:#}").contains("max_age_s = 3 is refused"),
+            "{err:#}"
+        );
+        let err = Config::parse(
+            "[localizer]\nbackend = \"aruco\"\n[localizer.tracker]\nslew_budget_s = 5\n",
+        )
+        .unwrap_err();
+        assert!(
+            format!("{err:#}").contains("slew_budget_s = 5 is refused"),
             "{err:#}"
         );
     }

@@ -625,7 +625,14 @@ mod real {
                         }
                         None
                     }
-                    (None, TrackerStatus::Coasting { .. }) => {
+                    // After a hand-over the bridge still follows the previous cuboid's
+                    // face: aiming at it would pull the turret away from the new one.
+                    (None, TrackerStatus::Coasting { cuboid, .. })
+                        if mosse
+                            .tracked_id()
+                            .and_then(|id| db.face(id))
+                            .is_some_and(|(c, _)| c.id == cuboid) =>
+                    {
                         mosse.bridge(&image).unwrap_or_else(|e| {
                             tracing::debug!("MOSSE bridge failed: {e}");
                             None

@@ -66,8 +66,17 @@ pub struct TrackerConfig {
     /// range of the database's marker size (4.25 m for 20 cm markers).
     pub tracking_range_m: Option<f64>,
     /// Without an accepted measurement for this long, the tracker searches, seconds
-    /// (default 0.3).
+    /// (default 0.3). The time the turret spends slewing to the tracked cuboid does not
+    /// count (see `slew_budget_s`).
     pub lost_after_s: f64,
+    /// While the turret slews to the cuboid it is told to keep in view (a hand-over, a
+    /// re-acquisition, a quick turn of the head) the camera cannot see it yet: the loss
+    /// timer (`lost_after_s`) starts again when the turret has arrived, and the tracker
+    /// coasts — publishing no pose — meanwhile, for at most this long, seconds (default
+    /// 1.0: the longest swing, half a turn, takes about 0.7 s at 300°/s). Without it a
+    /// slow frame rate turns every hand-over into a search: the turret is sent sweeping
+    /// before it reached the new cuboid, finds the old one, hands over again.
+    pub slew_budget_s: f64,
     /// No pose older than this is published, seconds (default 0.5).
     pub max_age_s: f64,
     /// After a gap this long the filter restarts at the next measurement, seconds
@@ -116,6 +125,7 @@ impl Default for TrackerConfig {
             handover_margin_m: 0.2,
             tracking_range_m: None,
             lost_after_s: 0.3,
+            slew_budget_s: 1.0,
             max_age_s: 0.5,
             reinit_gap_s: 1.0,
             reinit_after_frames: 6,
@@ -132,8 +142,25 @@ impl Default for TrackerConfig {
     }
 }
 
+/// After a hand-over, the new cuboid is kept this long while it stays admissible and in
+/// range, seconds: at a junction the turning wearer's heading sweeps cuboids from ahead
+/// to behind one after another (three hand-overs in half a second were seen in the
+/// rig-sim), and every hand-over swings the turret away from what it sees. Walking at
+/// 1 m/s under cuboids 3.5 m apart, hand-overs come every 3.5 s.
+const HANDOVER_DWELL_S: f64 = 1.0;
+
+/// A turret this far from the command aimed at the tracked cuboid is slewing to it
+/// (radians, 5°: within it a 20 cm face at 1 m is still in a 60° view).
+const SLEWING_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+
 /// The turret counts as on its aim within this angle, radians (2°).
 const AIM_SETTLED_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+
+/// True when the turret at `(pan, tilt)` is within `tol_rad` of `command` on both axes.
+fn on_aim((pan_rad, tilt_rad): (f64, f64), command: &TurretCommand, tol_rad: f64) -> bool {
+    angle::difference(pan_rad, command.pan_rad).abs() <= tol_rad
+        && (tilt_rad - command.tilt_rad).abs() <= tol_rad
+}
 
 /// What the caller knows about a frame besides its detections.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -283,6 +310,15 @@ pub struct MarkerTracker {
     /// The face the last command aimed at from a confident pose, and that pose.
     /// The face the last command aimed at: cuboid, face, from where, and the command.
     aimed: Option<(u32, u32, Point2<f64>, TurretCommand)>,
+    /// When the tracker last handed over.
+    handed_over_s: Option<f64>,
+    /// A slew away from the turret's aim will be waited for (see `slew_budget_s`).
+    slew_armed: bool,
+    /// The turret is slewing to the tracked cuboid, since this frame's stamp.
+    slewing_since_s: Option<f64>,
+    /// When the turret last arrived at the tracked cuboid after a slew: the loss timer
+    /// counts from here when this is later than the last accepted measurement.
+    arrived_s: Option<f64>,
     status: TrackerStatus,
 }
 
@@ -312,6 +348,10 @@ impl MarkerTracker {
                 sweep: None,
             },
             aimed: None,
+            handed_over_s: None,
+            slew_armed: true,
+            slewing_since_s: None,
+            arrived_s: None,
             status: TrackerStatus::Starting,
         }
     }
@@ -564,11 +604,9 @@ impl MarkerTracker {
         // whole, does not show.
         if let Some((cuboid, aruco_id, from, command)) = self.aimed.take() {
             let shown = observations.iter().any(|o| o.aruco_id == aruco_id);
-            let settled = state.turret.is_none_or(|(pan, tilt)| {
-                let tol = AIM_SETTLED_RAD;
-                angle::difference(pan, command.pan_rad).abs() <= tol
-                    && (tilt - command.tilt_rad).abs() <= tol
-            });
+            let settled = state
+                .turret
+                .is_none_or(|turret| on_aim(turret, &command, AIM_SETTLED_RAD));
             if !shown
                 && state.searched == FrameSearch::Whole
                 && settled
@@ -693,10 +731,15 @@ impl MarkerTracker {
             }
         }
 
-        // Which cuboid to keep in view.
-        let fresh = self
-            .last_accepted_s
-            .is_some_and(|t| frame_stamp_s - t <= self.cfg.lost_after_s);
+        // Which cuboid to keep in view. The loss timer waits while the turret slews to
+        // the tracked cuboid (it cannot see it yet), for at most the slew budget.
+        let slewing = self.slewing(frame_stamp_s, state.turret);
+        let timer_from = match (self.last_accepted_s, self.arrived_s) {
+            (Some(accepted), Some(arrived)) => Some(accepted.max(arrived)),
+            (accepted, _) => accepted,
+        };
+        let fresh =
+            slewing || timer_from.is_some_and(|t| frame_stamp_s - t <= self.cfg.lost_after_s);
         if fresh && let Some(f) = &self.filter {
             let position = Point2::from(f.predicted_pose(frame_stamp_s).translation.vector);
             let health = &self.health;
@@ -714,19 +757,36 @@ impl MarkerTracker {
                     })
             };
             let heading = heading(&f.predicted_pose(frame_stamp_s));
+            let camera = Point3::new(
+                position.x,
+                position.y,
+                self.rig.base_from_turret.translation.z,
+            );
             let chosen = select::choose_cuboid_ahead(
                 &self.db,
-                position,
+                camera,
                 (self.cfg.behind_penalty_m > 0.0).then_some((heading, self.cfg.behind_penalty_m)),
                 self.tracked,
                 self.range_m,
-                self.cfg.handover_margin_m,
+                // Right after a hand-over the new cuboid is kept while it is usable:
+                // turning at a junction, the heading sweeps cuboids from ahead to
+                // behind one after another, and each hand-over swings the turret.
+                if self
+                    .handed_over_s
+                    .is_some_and(|t| frame_stamp_s - t < HANDOVER_DWELL_S)
+                {
+                    f64::INFINITY
+                } else {
+                    self.cfg.handover_margin_m
+                },
                 admissible,
             )
             .map(|c| c.0)
             .or_else(|| accepted.map(|m| m.cuboid).filter(|&c| admissible(c)));
             if self.tracked.is_some() && chosen.is_some() && chosen != self.tracked {
                 flags.handed_over = true;
+                self.handed_over_s = Some(frame_stamp_s);
+                self.slew_armed = true;
             }
             // A tracked cuboid that became inadmissible is dropped even without a
             // replacement in range.
@@ -755,9 +815,22 @@ impl MarkerTracker {
                 self.search = None;
                 let command = self.aim_at(cuboid, frame_stamp_s).unwrap_or(self.command);
                 self.aimed = self.confident_aim(cuboid, frame_stamp_s, command);
+                // A slew is waited for once per hand-over or re-acquisition (or after
+                // the turret was on its aim): a turret that never gets there (a stuck
+                // axis) is not waited for again and again.
+                match state.turret.map(|t| on_aim(t, &command, SLEWING_RAD)) {
+                    Some(true) => self.slew_armed = true,
+                    Some(false) if self.slew_armed && self.slewing_since_s.is_none() => {
+                        self.slewing_since_s = Some(frame_stamp_s);
+                        self.slew_armed = false;
+                    }
+                    _ => {}
+                }
                 command
             }
             TrackerStatus::Searching { since_s } => {
+                self.slewing_since_s = None;
+                self.slew_armed = true;
                 if self.search.is_none() {
                     let start = self
                         .tracked
@@ -818,6 +891,22 @@ impl MarkerTracker {
             status: self.status,
             flags,
         }
+    }
+
+    /// True while the turret is still slewing to the command last sent for the tracked
+    /// cuboid (`turret`: its pan and tilt at the frame) and the slew budget lasts. The
+    /// frame on which it arrives (or the budget runs out) restarts the loss timer.
+    fn slewing(&mut self, frame_stamp_s: f64, turret: Option<(f64, f64)>) -> bool {
+        let Some(since_s) = self.slewing_since_s else {
+            return false;
+        };
+        let arrived = turret.is_none_or(|t| on_aim(t, &self.command, SLEWING_RAD));
+        if arrived || frame_stamp_s - since_s > self.cfg.slew_budget_s {
+            self.slewing_since_s = None;
+            self.arrived_s = Some(frame_stamp_s.min(since_s + self.cfg.slew_budget_s));
+            return false;
+        }
+        true
     }
 
     /// Quality in `[0, 1]`: falls linearly from 1 next to the marker to 0.2 at the

@@ -1,25 +1,31 @@
 //! Which cuboid to keep in view: the nearest, with the paper's hand-over hysteresis.
 //!
 //! As in the paper, the choice is made from the pose and the marker database (the
-//! turret must be pointed at a cuboid before the camera can see it), by floor distance.
-//! The tracked cuboid is kept until another comes `handover_margin_m` closer.
+//! turret must be pointed at a cuboid before the camera can see it), by distance from
+//! the camera — the same distance the tracker's range limit applies to the faces it
+//! measures, so that a cuboid is never chosen whose faces would all be dropped as out of
+//! range (a cuboid 4.2 m away along the floor and 0.7 m higher than the camera is 4.26 m
+//! from it: chosen by floor distance, never measured, it sent the turret back and forth
+//! between it and a nearer one behind). The tracked cuboid is kept until another comes
+//! `handover_margin_m` closer.
 
-use nalgebra::Point2;
+use nalgebra::{Point2, Point3};
 use waymark_maps::markers::MarkerDb;
 
-/// The cuboid to track from `position`: the nearest admissible cuboid within
-/// `range_m`, unless `tracked` is still admissible and in range and the nearest is not
-/// `margin_m` closer than it. `admissible` excludes cuboids that cannot localize (all
-/// their faces suspect, say). Returns the cuboid and its floor distance.
+/// The cuboid to track from a camera at `camera` (world frame): the nearest admissible
+/// cuboid within `range_m` of it, unless `tracked` is still admissible and in range and
+/// the nearest is not `margin_m` closer than it. `admissible` excludes cuboids that
+/// cannot localize (all their faces suspect, say). Returns the cuboid and its distance
+/// from the camera.
 pub fn choose_cuboid(
     db: &MarkerDb,
-    position: Point2<f64>,
+    camera: Point3<f64>,
     tracked: Option<u32>,
     range_m: f64,
     margin_m: f64,
     admissible: impl Fn(u32) -> bool,
 ) -> Option<(u32, f64)> {
-    choose_cuboid_ahead(db, position, None, tracked, range_m, margin_m, admissible)
+    choose_cuboid_ahead(db, camera, None, tracked, range_m, margin_m, admissible)
 }
 
 /// A cuboid counts as ahead only when it is at least this far ahead along the heading,
@@ -40,13 +46,14 @@ pub const AHEAD_MIN_M: f64 = 1.0;
 /// what lies ahead hands over once per cuboid, to where the wearer is going.
 pub fn choose_cuboid_ahead(
     db: &MarkerDb,
-    position: Point2<f64>,
+    camera: Point3<f64>,
     ahead: Option<(f64, f64)>,
     tracked: Option<u32>,
     range_m: f64,
     margin_m: f64,
     admissible: impl Fn(u32) -> bool,
 ) -> Option<(u32, f64)> {
+    let position = camera.xy();
     let penalty = |at: Point2<f64>| match ahead {
         Some((heading, penalty_m)) => {
             let v = at - position;
@@ -60,7 +67,7 @@ pub fn choose_cuboid_ahead(
         .iter()
         .filter(|c| admissible(c.id))
         .map(|c| {
-            let d = (c.floor_position() - position).norm();
+            let d = (c.position - camera).norm();
             (c.id, d, d + penalty(c.floor_position()))
         })
         .filter(|(_, d, _)| *d <= range_m);
@@ -80,6 +87,11 @@ mod tests {
     use super::*;
     use nalgebra::Point3;
     use waymark_maps::markers::Cuboid;
+
+    /// A camera at `x` on the x axis, `z` metres high.
+    fn at_x(x: f64, z: f64) -> Point3<f64> {
+        Point3::new(x, 0.0, z)
+    }
 
     /// Cuboids without faces at `(id, x)` on the x axis, `z` metres high.
     fn on_a_line(cuboids: &[(u32, f64)], z: f64) -> MarkerDb {
@@ -103,7 +115,7 @@ mod tests {
     fn hysteresis_keeps_the_tracked_cuboid_until_another_is_20_cm_closer() {
         let db = on_a_line(&[(1, 0.0), (2, 4.0)], 2.3);
         let at = |x: f64, tracked| {
-            choose_cuboid(&db, Point2::new(x, 0.0), tracked, 10.0, 0.2, |_| true).map(|c| c.0)
+            choose_cuboid(&db, at_x(x, 1.7), tracked, 10.0, 0.2, |_| true).map(|c| c.0)
         };
         assert_eq!(at(1.0, None), Some(1));
         assert_eq!(at(2.05, Some(1)), Some(1));
@@ -112,9 +124,9 @@ mod tests {
         assert_eq!(at(1.95, Some(2)), Some(2));
         assert_eq!(at(1.89, Some(2)), Some(1));
         assert_eq!(at(1.0, Some(1)).filter(|_| true), Some(1));
-        let only_2 = choose_cuboid(&db, Point2::new(0.0, 0.0), Some(1), 10.0, 0.2, |c| c == 2);
+        let only_2 = choose_cuboid(&db, at_x(0.0, 1.7), Some(1), 10.0, 0.2, |c| c == 2);
         assert_eq!(only_2.map(|c| c.0), Some(2));
-        assert!(choose_cuboid(&db, Point2::new(20.0, 0.0), None, 5.0, 0.2, |_| true).is_none());
+        assert!(choose_cuboid(&db, at_x(20.0, 1.7), None, 5.0, 0.2, |_| true).is_none());
     }
 
     #[test]
@@ -123,10 +135,7 @@ mod tests {
         let east = Some((0.0, 4.25));
         let west = Some((std::f64::consts::PI, 4.25));
         let at = |x: f64, ahead, tracked| {
-            choose_cuboid_ahead(&db, Point2::new(x, 0.0), ahead, tracked, 4.25, 0.2, |_| {
-                true
-            })
-            .map(|c| c.0)
+            choose_cuboid_ahead(&db, at_x(x, 2.5), ahead, tracked, 4.25, 0.2, |_| true).map(|c| c.0)
         };
         // Just past cuboid 1 walking east: 2 (ahead, 3 m) over 1 (behind, 0.5 m).
         assert_eq!(at(0.5, east, Some(2)), Some(2));
@@ -140,7 +149,17 @@ mod tests {
         // Nothing ahead in range: the one behind.
         assert_eq!(at(3.8, east, None), Some(2));
         // The distance returned is the true one.
-        let d = choose_cuboid_ahead(&db, Point2::new(0.5, 0.0), west, None, 4.25, 0.2, |_| true);
-        assert!((d.unwrap().1 - 0.5).abs() < 1e-12);
+        let d = choose_cuboid_ahead(&db, at_x(0.5, 1.7), west, None, 4.25, 0.2, |_| true);
+        assert!((d.unwrap().1 - 0.5f64.hypot(0.8)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_range_limit_is_the_distance_from_the_camera_not_along_the_floor() {
+        // 4.2 m along the floor and 0.7 m above the camera: 4.258 m away, beyond the
+        // 4.25 m tracking range, and the tracker would drop every face of it.
+        let db = on_a_line(&[(1, 4.2)], 2.4);
+        let chosen = |z: f64| choose_cuboid(&db, at_x(0.0, z), None, 4.25, 0.2, |_| true);
+        assert!(chosen(1.7).is_none());
+        assert_eq!(chosen(2.4).map(|c| c.0), Some(1));
     }
 }

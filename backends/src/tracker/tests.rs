@@ -934,3 +934,164 @@ fn an_implausible_reacquisition_is_held_back_until_confirmed() {
     // Held back twice, restarted on the third, published on the fourth.
     assert_eq!(published, [false, false, false, true]);
 }
+
+/// [`run`] with a turret that slews at `speed_rad_s` on each axis and tells the tracker
+/// where it is (a real servo takes time to turn: the camera sees from where the turret
+/// is, not from where it was told to be).
+fn run_slow_turret(
+    tracker: &mut MarkerTracker,
+    camera: &Camera,
+    truth_at: impl Fn(f64) -> Pose2,
+    duration_s: f64,
+    speed_rad_s: f64,
+) -> Vec<Frame> {
+    let t0 = truth_at(0.0);
+    let (mut pan, mut tilt) = pointing::face_to_track(&camera.physical, &t0, 1)
+        .map_or((0.0, 0.0), |(c, f)| {
+            pointing::aim_at_face(&t0, c, f, &camera.rig)
+        });
+    let step = speed_rad_s / FPS;
+    let mut frames = Vec::new();
+    let mut noise = Noise::none();
+    for k in 0..=(duration_s * FPS).round() as usize {
+        let t = k as f64 / FPS;
+        let truth = truth_at(t);
+        let obs = camera.see(&truth, pan, tilt, t, &mut noise);
+        let out = tracker.observe_frame(
+            t,
+            &obs,
+            FrameState {
+                turret: Some((pan, tilt)),
+                blind: false,
+                searched: FrameSearch::Whole,
+            },
+        );
+        pan += angle::difference(out.turret.pan_rad, pan).clamp(-step, step);
+        tilt += (out.turret.tilt_rad - tilt).clamp(-step, step);
+        frames.push(Frame {
+            truth,
+            raw: None,
+            out,
+        });
+    }
+    frames
+}
+
+/// Two cuboids either side of a wearer at the origin, 63° left and right of +x: more
+/// than the camera's 60° view apart.
+fn either_side() -> MarkerDb {
+    db_of(vec![cuboid(1, 1.0, 2.0), cuboid(2, 1.0, -2.0)])
+}
+
+#[test]
+fn a_hand_over_waits_for_the_turret_to_arrive_before_it_counts_as_a_loss() {
+    let db = either_side();
+    let camera = Camera::new(db.clone(), helmet());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
+    let step_across = |t: f64| pose2(0.0, 0.4 - 0.8 * t.min(1.0), 0.0);
+    // 120°/s: the swing of about 125° from one cuboid to the other takes a second, and
+    // for about half of it neither is in the 60° view — longer than lost_after_s (0.3 s).
+    let frames = run_slow_turret(&mut tracker, &camera, step_across, 4.0, 120f64.to_radians());
+    let handovers: Vec<f64> = frames
+        .iter()
+        .filter(|f| f.out.flags.handed_over)
+        .map(|f| f.out.frame_stamp_s)
+        .collect();
+    assert_eq!(handovers.len(), 1, "{handovers:?}");
+    let searching: Vec<f64> = frames
+        .iter()
+        .filter(|f| matches!(f.out.status, TrackerStatus::Searching { .. }))
+        .map(|f| f.out.frame_stamp_s)
+        .collect();
+    assert!(searching.is_empty(), "searched at {searching:?}");
+    // The first cuboid leaves the view before the second enters it: frames without a
+    // measurement, more of them than lost_after_s, coasting with nothing published.
+    let blank: Vec<&Frame> = frames
+        .iter()
+        .filter(|f| f.out.frame_stamp_s > handovers[0] && f.out.flags.fused == 0)
+        .collect();
+    let lost_after_s = TrackerConfig::default().lost_after_s;
+    assert!(
+        blank.len() as f64 / FPS > lost_after_s + 1.0 / FPS,
+        "{} frames without a measurement: no slew to wait for",
+        blank.len()
+    );
+    for f in &blank {
+        assert!(f.out.pose.is_none(), "published while slewing: {:?}", f.out);
+        assert!(matches!(
+            f.out.status,
+            TrackerStatus::Coasting { cuboid: 2, .. }
+        ));
+    }
+    let end = frames.last().unwrap();
+    assert!(matches!(
+        end.out.status,
+        TrackerStatus::Tracking { cuboid: 2 }
+    ));
+    assert!(err_m(&end.out.pose.unwrap().world_from_base, &end.truth) < 0.05);
+}
+
+#[test]
+fn a_turret_that_never_arrives_is_a_loss_once_the_slew_budget_is_spent() {
+    let db = either_side();
+    let camera = Camera::new(db.clone(), helmet());
+    let mut tracker = MarkerTracker::new(db, helmet(), paper_rules());
+    let step_across = |t: f64| pose2(0.0, 0.4 - 0.8 * t.min(1.0), 0.0);
+    // 10°/s: six seconds for the swing.
+    let frames = run_slow_turret(&mut tracker, &camera, step_across, 8.0, 10f64.to_radians());
+    let handover = frames
+        .iter()
+        .find(|f| f.out.flags.handed_over)
+        .map(|f| f.out.frame_stamp_s)
+        .expect("no hand-over");
+    let searching = frames
+        .iter()
+        .find(|f| matches!(f.out.status, TrackerStatus::Searching { .. }))
+        .map(|f| f.out.frame_stamp_s)
+        .expect("never searched");
+    // The first cuboid stays in view for a while as the turret creeps away from it;
+    // the loss timer runs from its last measurement or the end of the slew budget.
+    let last_fused = frames
+        .iter()
+        .filter(|f| f.out.flags.fused > 0 && f.out.frame_stamp_s < searching)
+        .map(|f| f.out.frame_stamp_s)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let cfg = TrackerConfig::default();
+    let due = (last_fused + cfg.lost_after_s).max(handover + cfg.slew_budget_s + cfg.lost_after_s);
+    assert!(
+        searching <= due + 2.0 / FPS,
+        "hand-over at {handover:.2} s, last measured {last_fused:.2} s, searching from \
+         {searching:.2} s"
+    );
+}
+
+#[test]
+fn a_new_cuboid_is_kept_for_a_second_after_a_hand_over() {
+    let db = either_side();
+    let camera = Camera::new(db.clone(), helmet());
+    // The default rules: a cuboid behind counts 4.25 m farther.
+    let mut tracker = MarkerTracker::new(db, helmet(), TrackerConfig::default());
+    // Turning on the spot at a junction, from +20° right to -20° and back, smoothly
+    // (1.4 s, at most 90°/s): the first cuboid goes behind at 0° (0.35 s: hand-over to
+    // the second), the second goes behind at 0° again 0.7 s later; then standing.
+    let period = 1.4;
+    let turn = move |t: f64| {
+        let h = 10f64.to_radians() * (std::f64::consts::TAU * t.min(period) / period).cos();
+        pose2(0.0, 0.0, h)
+    };
+    let frames = run(&mut tracker, &camera, turn, 3.0, &mut Noise::none(), |_| {
+        false
+    });
+    let handovers: Vec<f64> = frames
+        .iter()
+        .filter(|f| f.out.flags.handed_over)
+        .map(|f| f.out.frame_stamp_s)
+        .collect();
+    assert_eq!(handovers.len(), 2, "{handovers:?}");
+    assert!(handovers[1] - handovers[0] >= 1.0 - 1e-9, "{handovers:?}");
+    let end = frames.last().unwrap();
+    assert!(matches!(
+        end.out.status,
+        TrackerStatus::Tracking { cuboid: 1 }
+    ));
+}
