@@ -269,6 +269,17 @@ impl NavigationSession {
         while let Some(action) = todo.pop_front() {
             match action {
                 Action::Say(prompt) => {
+                    if matches!(prompt, Prompt::DeviceStopped { .. }) {
+                        // The fault's words replace the marker search's, playing or
+                        // queued: the pose went stale because the device stopped, and
+                        // the wearer should hear that at once.
+                        let looking = self.dialog.phraser().say(&Prompt::LookingForMarker);
+                        if self.playing.as_deref() == Some(looking.as_str()) {
+                            self.queue.yield_current();
+                        }
+                        self.queue
+                            .drop_text(&looking, DropReason::SafetyFirst, self.now_s);
+                    }
                     let text = self.dialog.phraser().say(&prompt);
                     let id = self.queue.push(
                         text,
@@ -638,6 +649,81 @@ mod tests {
         assert!(
             dropped.iter().any(|(w, _)| w.starts_with("Go straight")),
             "the instruction is reported dropped: {dropped:?}"
+        );
+    }
+
+    #[test]
+    fn a_device_fault_cuts_the_marker_search_it_explains() {
+        let mut s = demo();
+        let (mut said, mut dropped) = (Vec::new(), Vec::new());
+        s.handle(0.0, Input::Start);
+        s.handle(0.5, Input::Pose(estimate(3.0, 1.075, 0.0, 0.5)));
+        for (t, text) in [(1.0, "take me to room 104"), (1.1, "yes")] {
+            s.handle(
+                t,
+                Input::Heard {
+                    text: text.into(),
+                    confidence: 0.9,
+                },
+            );
+        }
+        // Guided on fresh poses, then the poses stop (the camera hangs): the pose goes
+        // stale first, "Please stop, I am looking for a marker." starts; 20 ms later the
+        // camera is declared stopped.
+        run_until(
+            &mut s,
+            1.1,
+            6.0,
+            Some((3.0, 1.075, 0.0)),
+            &mut said,
+            &mut dropped,
+        );
+        let mut t = 6.0;
+        let mut cut = Vec::new();
+        let mut search_started = None;
+        while t < 7.0 && search_started.is_none() {
+            t += 0.01;
+            for o in s.handle(t, Input::Tick { speaking: true }) {
+                if let Output::Say(u) = &o
+                    && u.text.starts_with("Please stop, I am looking")
+                {
+                    search_started = Some(t);
+                }
+            }
+        }
+        assert!(search_started.is_some(), "no marker search on a stale pose");
+        let out = s.handle(
+            t + 0.02,
+            Input::Device {
+                device: waymark_voice::prompt::Device::Camera,
+                working: false,
+            },
+        );
+        let mut faults = Vec::new();
+        for o in &out {
+            match o {
+                Output::Cut { text, .. } => cut.push(text.clone()),
+                Output::Say(u) => faults.push(u.text.clone()),
+                _ => {}
+            }
+        }
+        let out = s.handle(t + 0.03, Input::Tick { speaking: true });
+        for o in &out {
+            match o {
+                Output::Cut { text, .. } => cut.push(text.clone()),
+                Output::Say(u) => faults.push(u.text.clone()),
+                _ => {}
+            }
+        }
+        assert_eq!(
+            faults,
+            ["The camera has stopped. Please stand still."],
+            "{out:?}"
+        );
+        assert!(
+            cut.iter()
+                .any(|c| c.starts_with("Please stop, I am looking")),
+            "{cut:?}"
         );
     }
 }

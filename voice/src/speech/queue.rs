@@ -213,6 +213,20 @@ impl PromptQueue {
         id
     }
 
+    /// The prompt playing now gives way to the next Safety prompt, as if it were not one
+    /// (a device fault's words cut the marker search's: they say why the wearer stops).
+    pub fn yield_current(&mut self) {
+        if let Some(c) = self.current.as_mut() {
+            c.priority = Priority::Guidance;
+            c.replaceable = false;
+        }
+    }
+
+    /// Drops the queued prompts whose text is `text`.
+    pub fn drop_text(&mut self, text: &str, reason: DropReason, now_s: f64) {
+        self.drop_where(|q| q.text == text, reason, now_s);
+    }
+
     /// The prompts dropped since the last call, oldest first.
     pub fn take_dropped(&mut self) -> Vec<Dropped> {
         std::mem::take(&mut self.dropped)
