@@ -23,4 +23,5 @@ pub mod map_survey;
 pub mod plan;
 pub mod rig_check;
 pub mod site;
+pub mod store_cmd;
 pub mod sweep;

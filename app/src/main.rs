@@ -4,7 +4,8 @@
 //! every device (real or simulated) in `waymark-backends`.
 
 use waymark::{
-    config, demo, eval_cmd, follow_cmd, guide, listen_cmd, map_cmd, plan, rig_check, sweep,
+    config, demo, eval_cmd, follow_cmd, guide, listen_cmd, map_cmd, plan, rig_check, store_cmd,
+    sweep,
 };
 
 #[cfg(feature = "opencv")]
@@ -138,6 +139,19 @@ enum Command {
     /// opencv`.
     Calibrate(calibrate_cmd::CalibrateArgs),
 
+    /// Add a bundle file as the next version of a site in the map store (`[map_store]`,
+    /// or --store DIR); --make-current also makes it the version wearables load, moving
+    /// "current" only from where it was (another publisher meanwhile is an error, not an
+    /// overwrite).
+    Publish(store_cmd::PublishArgs),
+
+    /// The sites in the map store: each one's current version, when it was published,
+    /// how many versions it has.
+    Sites(store_cmd::SitesArgs),
+
+    /// Make another version of a site current (older: a rollback; the versions stay).
+    Rollback(store_cmd::RollbackArgs),
+
     /// The configuration file: check it, or print every key with its default.
     ///
     /// Without options, reads the file given with --config (or $WAYMARK_CONFIG), checks
@@ -191,6 +205,9 @@ fn main() -> ExitCode {
         Command::Listen(args) => listen_cmd::run(&cfg, &args),
         Command::Detect(args) => detect_cmd::run(&args),
         Command::Calibrate(args) => calibrate_cmd::run(&args),
+        Command::Publish(args) => store_cmd::publish(&cfg, &args).map(|_| ()),
+        Command::Sites(args) => store_cmd::sites(&cfg, &args),
+        Command::Rollback(args) => store_cmd::rollback(&cfg, &args).map(|_| ()),
         Command::Config(args) => config::run(&cfg, &args),
     });
     match result {

@@ -2,8 +2,8 @@
 //! preparation pipeline ([`waymark_pipeline::prepare`]).
 //!
 //! It reads the map (and the destinations), runs the pipeline with a progress bar, then
-//! writes what came out into `--out`: the bundle (`NAME.waymark.json`, through the `dir`
-//! map store), `graph.json`, `plan.png`, `coverage.png`, the placement sheet
+//! writes what came out into `--out`: the bundle (`NAME.waymark.json`, written
+//! atomically), `graph.json`, `plan.png`, `coverage.png`, the placement sheet
 //! (`placement.csv`, `placement.json`), printable faces (`markers-NN.svg`) and
 //! `summary.txt`; with `--store`, the bundle also goes into the configured map store.
 //!
@@ -18,8 +18,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use waymark_backends::sim::building::demo_building;
-use waymark_backends::store::MapStore;
-use waymark_backends::store::dir::DirStore;
+use waymark_backends::store::dir::SUFFIX;
 use waymark_maps::destination::Destination;
 use waymark_maps::grid::OccupancyGrid;
 use waymark_maps::placement::association::MarkerMatch;
@@ -371,9 +370,13 @@ pub fn write_outputs(p: &PreparedBuilding, out: &Path) -> anyhow::Result<()> {
         write_atomic(&out.join(file), bytes)?;
     }
     remove_stale_pages(out, p.pages().len());
-    DirStore::open(out)
-        .and_then(|store| store.save(&p.name, &p.bundle))
-        .with_context(|| format!("cannot save the bundle in {}", out.display()))?;
+    // The output folder is not a map store: the bundle is a plain file there, written
+    // atomically like the others (`--store` publishes it as a version).
+    let bundle = p
+        .bundle
+        .to_json_bytes()
+        .with_context(|| format!("cannot encode the bundle {}", p.name))?;
+    write_atomic(&out.join(format!("{}{SUFFIX}", p.name)), &bundle)?;
     Ok(())
 }
 

@@ -8,7 +8,7 @@
 //! | [`camera`] | [`camera::Camera`]: timestamped frames (every build) | `opencv` (`VideoCapture`: device, video file, PNG sequence), `sim` (the rendered camera); both need the `opencv` feature |
 //! | [`laser`] | [`laser::Laser`]: 2D range scans | `hokuyo` (URG-04LX, SCIP 2.0), `carmen` (log replay), `sim` |
 //! | [`localizer`] | [`localizer::Localizer`]: timestamped poses from markers | `sim`, `aruco` (feature `opencv`) |
-//! | [`store`] | [`store::MapStore`]: save, load and list map bundles | `dir` (embedded default); `http` named, not written yet |
+//! | [`store`] | [`store::MapStore`]: publish, version, load and list map bundles | `dir` (embedded default); `http` named, not written yet |
 //! | `survey_rig` (feature `opencv`) | — : the mapping robot's turret camera for `waymark map --survey`: faces recorded, the reference cuboid kept in view, the operator's "switch marker" | — |
 //! | [`tracker`] | — (pure logic): the marker tracker, camera detections + turret state → filtered pose, turret command, sweep, suspect faces | — |
 //! | [`turret`] | [`turret::Turret`]: pan-tilt camera turret, P-controlled firmware | `serial` (the paper's `<pan>,<tilt>;`), `sim` |

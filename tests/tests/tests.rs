@@ -27,6 +27,8 @@
 //!   OpenCV's detector, with the operator's marker switches, mapped and judged against the
 //!   truth; the command on the rig-sim, ended by the operator; its recording rebuilt, a torn
 //!   last line skipped (feature `opencv`).
+//! - `store`: the versions of a site in the map store through `waymark publish`, `sites`
+//!   and `rollback`, a publisher who raced another told, what `guide --map` loads.
 //! - `speech`: every new voice command from a WAV; speech of the held-out evaluation set
 //!   from outside the grammar never moves the wearer; a conversation scored from
 //!   recordings (feature `pocketsphinx`).
@@ -47,5 +49,6 @@ mod rig;
 mod sites;
 #[cfg(feature = "pocketsphinx")]
 mod speech;
+mod store;
 #[cfg(feature = "opencv")]
 mod survey;
