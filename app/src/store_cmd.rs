@@ -2,7 +2,8 @@
 //! a map store (`[map_store]` of the configuration, or `--store DIR`).
 //!
 //! - `waymark publish BUNDLE --site NAME [--make-current]` adds the bundle file as the
-//!   site's next version (it must be a bundle this build reads and that validates); with
+//!   site's next version (it must be a bundle this build reads, with destinations and a
+//!   path graph on which every destination can be reached — else nothing is stored); with
 //!   `--make-current` "current" then moves to it — only from where it was before the
 //!   publish, so a publisher who raced another is told rather than overwriting it.
 //! - `waymark sites` lists each site: its current version, when that was published, how
@@ -89,6 +90,20 @@ fn current_of(store: &dyn MapStore, site: &str) -> anyhow::Result<Option<Version
 pub fn publish(cfg: &Config, args: &PublishArgs) -> anyhow::Result<VersionInfo> {
     let bytes = std::fs::read(&args.bundle)
         .with_context(|| format!("cannot read the bundle {}", args.bundle.display()))?;
+    let bundle = waymark_maps::bundle::MapBundle::from_json_bytes(&bytes).with_context(|| {
+        format!(
+            "{} is not a valid map bundle: nothing was published",
+            args.bundle.display()
+        )
+    })?;
+    let problems = waymark_pipeline::site::publish_problems(&bundle);
+    if !problems.is_empty() {
+        anyhow::bail!(
+            "{} cannot be published for wearables, nothing was published:\n  - {}",
+            args.bundle.display(),
+            problems.join("\n  - ")
+        );
+    }
     let store = args.store.open(cfg)?;
     let before = current_of(store.as_ref(), &args.site)?;
     let v = store.publish(&args.site, &bytes).with_context(|| {

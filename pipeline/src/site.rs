@@ -35,6 +35,35 @@ pub fn demo_bundle(skeleton_cfg: &SkeletonConfig) -> MapBundle {
     )
 }
 
+/// What keeps a bundle from being published for wearables, each in words an operator
+/// can act on (empty: publishable). Beyond what decoding checks (format version,
+/// consistency): the bundle has destinations and a path graph, and every destination can
+/// be reached from the first (one connected building, as the planner sees it).
+pub fn publish_problems(bundle: &MapBundle) -> Vec<String> {
+    let mut problems = Vec::new();
+    if bundle.destinations.is_empty() {
+        problems.push("it has no destinations: give `waymark plan` a destinations file".into());
+    }
+    if bundle.graph.nodes.is_empty() {
+        problems.push("it has no path graph: prepare the map with `waymark plan`".into());
+    }
+    if !problems.is_empty() {
+        return problems;
+    }
+    let planner = waymark_maps::planner::Planner::new(&bundle.grid, &bundle.graph);
+    let first = &bundle.destinations[0];
+    for d in &bundle.destinations[1..] {
+        if let Err(e) = planner.plan(first.goal(), d.goal()) {
+            problems.push(format!(
+                "{:?} cannot be reached from {:?} ({e}): join the two parts of the map, or \
+                 move the destination",
+                d.name, first.name
+            ));
+        }
+    }
+    problems
+}
+
 /// The simulated world of a bundle (its grid and markers as ground truth) with the
 /// wearer's body standing at `start` at time 0.
 pub fn sim_context(bundle: &MapBundle, start: Pose2) -> SimContext {

@@ -89,6 +89,23 @@ fn publish_sites_and_rollback_version_a_site_and_the_wearable_loads_current() ->
     missing.bundle = junk;
     let e = publish(&cfg, &missing).err().ok_or("published junk")?;
     assert!(format!("{e:#}").contains("not a valid map bundle"), "{e:#}");
+    // A bundle a wearable could not be guided on: no path graph; or a destination that
+    // cannot be reached.
+    let mut b = waymark_pipeline::site::demo_bundle(&Config::default().skeleton);
+    b.graph.edges.clear();
+    let cut = tmp.path().join("cut.waymark.json");
+    std::fs::write(&cut, b.to_json_bytes()?)?;
+    missing.bundle = cut.clone();
+    let e = publish(&cfg, &missing)
+        .err()
+        .ok_or("published a cut graph")?;
+    assert!(format!("{e:#}").contains("cannot be reached from"), "{e:#}");
+    b.graph = Default::default();
+    std::fs::write(&cut, b.to_json_bytes()?)?;
+    let e = publish(&cfg, &missing)
+        .err()
+        .ok_or("published without a graph")?;
+    assert!(format!("{e:#}").contains("no path graph"), "{e:#}");
     let bad_site = PublishArgs {
         site: "../etc".into(),
         ..publish_args(&first, true)
