@@ -38,7 +38,7 @@ use waymark_maps::survey::{
 use crate::camera::Camera;
 use crate::localizer::LocalizerError;
 use crate::localizer::aruco::{
-    ArucoConfig, ArucoDevices, aim_at_pixel, onto_run_clock, open_devices,
+    ArucoConfig, ArucoDevices, FramePacer, aim_at_pixel, onto_run_clock, open_devices,
 };
 use crate::open::OpenContext;
 use crate::sim::camera::SharedPanTilt;
@@ -135,9 +135,8 @@ pub struct SurveyRig {
     /// view, and returned to after a failed switch.
     reference_aim: Option<(f64, f64)>,
     phase: Phase,
-    frame_period_s: f64,
-    last_grab_s: Option<f64>,
-    last_step_s: Option<f64>,
+    /// Frames at most at the configured rate, on a clock that never goes back.
+    pacer: FramePacer,
 }
 
 impl std::fmt::Debug for SurveyRig {
@@ -193,13 +192,11 @@ impl SurveyRig {
             reference: None,
             reference_aim: None,
             phase: Phase::Track,
-            frame_period_s: if frame_rate_hz.is_finite() && frame_rate_hz > 0.0 {
+            pacer: FramePacer::new(if frame_rate_hz.is_finite() && frame_rate_hz > 0.0 {
                 1.0 / frame_rate_hz
             } else {
                 0.0
-            },
-            last_grab_s: None,
-            last_step_s: None,
+            }),
         }
     }
 
@@ -232,19 +229,9 @@ impl SurveyRig {
     /// One frame at `now_s` (seconds on the run's clock, never decreasing), or `None`
     /// when the next frame is not due yet.
     pub fn step(&mut self, now_s: f64) -> Result<Option<SurveyStep>, LocalizerError> {
-        if let Some(last_s) = self.last_step_s
-            && !(now_s.is_finite() && now_s >= last_s)
-        {
-            return Err(LocalizerError::TimeWentBackwards { now_s, last_s });
-        }
-        self.last_step_s = Some(now_s);
-        if self
-            .last_grab_s
-            .is_some_and(|t| now_s - t < self.frame_period_s - 1e-9)
-        {
+        if !self.pacer.due(now_s)? {
             return Ok(None);
         }
-        self.last_grab_s = Some(now_s);
         let state = self.turret.state()?;
         if let Some(h) = &self.pan_tilt {
             let mut g = h.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
@@ -359,7 +346,7 @@ impl SurveyRig {
                     }
                 }
                 let limit = SWEEP_PAN_DEG.to_radians();
-                let dt = self.frame_period_s.max(1.0 / 30.0);
+                let dt = self.pacer.period_s.max(1.0 / 30.0);
                 let stride = SWEEP_RATE_DEG_S.to_radians() * dt;
                 if left {
                     let p = (state.target_pan_rad + stride).min(limit);

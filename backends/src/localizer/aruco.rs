@@ -173,17 +173,14 @@ mod real {
         rig: RigGeometry,
         pan_tilt: Option<SharedPanTilt>,
         status: LocalizerStatus,
-        last_poll_s: Option<f64>,
         last_published_s: f64,
         last_output: Option<TrackerOutput>,
         stats: ArucoStats,
         mosse: Option<MosseBridge>,
         /// `fx, fy, cx, cy` of the camera, for aiming at a bridged box.
         pinhole: [f64; 4],
-        /// Seconds between processed frames.
-        frame_period_s: f64,
-        /// The run's time of the newest grab.
-        last_grab_s: Option<f64>,
+        /// Frames at most at the configured rate, on a clock that never goes back.
+        pacer: FramePacer,
         /// When the camera's current stall began.
         stall_since_s: Option<f64>,
         /// The device that has failed, and since when.
@@ -223,12 +220,10 @@ mod real {
                 rig,
                 pan_tilt,
                 status: LocalizerStatus::Starting,
-                last_poll_s: None,
                 last_published_s: f64::NEG_INFINITY,
                 last_output: None,
                 stats: ArucoStats::default(),
-                frame_period_s: 0.0,
-                last_grab_s: None,
+                pacer: FramePacer::new(0.0),
                 stall_since_s: None,
                 fault: None,
                 last_reopen_s: f64::NEG_INFINITY,
@@ -262,7 +257,7 @@ mod real {
                 ctx.rig,
                 d.pan_tilt,
             );
-            localizer.frame_period_s = 1.0 / config.frame_rate_hz;
+            localizer.pacer = FramePacer::new(1.0 / config.frame_rate_hz);
             if let CameraConfig::Opencv(c) = &config.camera {
                 localizer.camera_config = Some(c.clone());
             }
@@ -284,6 +279,46 @@ mod real {
         let ray = Vector3::new((centre_px[0] - cx) / fx, (centre_px[1] - cy) / fy, 1.0);
         let d = turret_from_camera(pan_rad, tilt_rad, Vector3::zeros()).rotation * ray;
         (d.y.atan2(d.x), d.z.atan2(d.x.hypot(d.y)))
+    }
+
+    /// Paces a camera loop on the run's clock: the clock never goes back, and a frame is
+    /// taken at most once per period (a call sooner than that takes none).
+    #[derive(Clone, Copy, Debug)]
+    pub struct FramePacer {
+        /// Seconds between frames.
+        pub period_s: f64,
+        last_call_s: Option<f64>,
+        last_frame_s: Option<f64>,
+    }
+
+    impl FramePacer {
+        /// A pacer taking a frame at most every `period_s`.
+        pub fn new(period_s: f64) -> Self {
+            Self {
+                period_s,
+                last_call_s: None,
+                last_frame_s: None,
+            }
+        }
+
+        /// True when a frame is due at `now_s` (it then counts as taken); an error when
+        /// the clock went back or is not finite.
+        pub fn due(&mut self, now_s: f64) -> Result<bool, LocalizerError> {
+            if let Some(last_s) = self.last_call_s
+                && !(now_s.is_finite() && now_s >= last_s)
+            {
+                return Err(LocalizerError::TimeWentBackwards { now_s, last_s });
+            }
+            self.last_call_s = Some(now_s);
+            if self
+                .last_frame_s
+                .is_some_and(|t| now_s - t < self.period_s - 1e-9)
+            {
+                return Ok(false);
+            }
+            self.last_frame_s = Some(now_s);
+            Ok(true)
+        }
     }
 
     /// Moves a live camera's host-clock stamp onto the run's clock at `now_s`: the frame
@@ -537,19 +572,9 @@ mod real {
         }
 
         fn poll(&mut self, now_s: f64) -> Result<Option<PoseEstimate>, LocalizerError> {
-            if let Some(last_s) = self.last_poll_s
-                && !(now_s.is_finite() && now_s >= last_s)
-            {
-                return Err(LocalizerError::TimeWentBackwards { now_s, last_s });
-            }
-            self.last_poll_s = Some(now_s);
-            if self
-                .last_grab_s
-                .is_some_and(|t| now_s - t < self.frame_period_s - 1e-9)
-            {
+            if !self.pacer.due(now_s)? {
                 return Ok(None);
             }
-            self.last_grab_s = Some(now_s);
             let Some(state) = self.turret_state(now_s)? else {
                 return Ok(None);
             };
